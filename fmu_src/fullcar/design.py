@@ -1,0 +1,295 @@
+"""Sampled-data LQG design for the active suspension: LQR + Kalman filter.
+
+Our reading of the paper (which gives the weights q1..q4 of Table 3 but not J):
+
+    J = integral of  q1 z5''^2 + q2 sum zr_i^2 + q3 sum (z_i - z0_i)^2 + q4 sum u_i^2  dt
+
+(body heave acceleration, suspension working space, tire deflection, actuator force).
+Body acceleration depends on u, so J has cross terms x'Nu. The design model is the
+linearized vehicle augmented with a road shaping filter at each wheel,
+
+    z0_i' = -wc z0_i + w_i,   E[w_i(t) w_i(t')] = W delta(t - t'),
+
+W = 2 pi^2 Gd(n0) n0^2 v matches the ISO 8608 displacement PSD Gd(n) = Gd(n0)(n/n0)^-2 at
+speed v above the corner wc = 2 pi v n_c. The controller is sampled with period Ts and
+holds u in between, so the continuous cost and noise are discretized exactly on the
+zero-order-hold model (Van Loan) and the gains come from discrete Riccati equations
+(python-control ``dlqr`` and ``dlqe``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import control
+import numpy as np
+from scipy.linalg import expm
+
+from .linear import linearize
+from .model import N_CORNER, N_DOF, N_STATE
+from .params import ParameterError, VehicleParams
+
+N_AUG = N_STATE + N_CORNER  # vehicle states plus one road state per wheel
+SENSOR_NAMES: tuple[str, ...] = ("zr1", "zr2", "zr3", "zr4", "acc5", "v6", "v7")
+ISO_N0 = 0.1  # [cycles/m] reference spatial frequency of ISO 8608
+
+
+class DesignError(ValueError):
+    """The controller design is not computable, not observable or not stabilizing."""
+
+
+@dataclass(frozen=True)
+class LqgSettings:
+    """Weights, sampling, design road model, noise and actuator limit of the LQG controller.
+
+    Sensor noise values are standard deviations of the sampled measurement noise.
+    """
+
+    q1: float = 0.1  # weight on body heave acceleration^2 [1/(m/s2)^2 per s]
+    q2: float = 9.0  # weight on each suspension deflection^2
+    q3: float = 3600.0  # weight on each tire deflection^2
+    q4: float = 2.25e-6  # weight on each actuator force^2
+    sample_period: float = 1e-3  # [s]
+    speed: float = 20.0  # [m/s] speed of the design road model
+    road_roughness: float = 256e-6  # [m^3] Gd(n0) of the design road model (ISO 8608 class C)
+    road_cutoff: float = 0.01  # [cycles/m] corner n_c of the road shaping filter
+    noise_zr: float = 1e-4  # [m] suspension deflection sensor
+    noise_acc: float = 0.05  # [m/s2] body heave accelerometer
+    noise_rate: float = 1e-3  # [rad/s] pitch and roll rate gyros
+    u_max: float = 5000.0  # [N] actuator force limit (saturation)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise ParameterError(f"parameter {f.name} = {value!r} is not a finite number")
+            if f.name in ("q1", "q2", "q3") and value < 0.0:
+                raise ParameterError(f"parameter {f.name} = {value!r} must be >= 0")
+            if f.name not in ("q1", "q2", "q3") and value <= 0.0:
+                raise ParameterError(f"parameter {f.name} = {value!r} must be > 0")
+
+    @property
+    def road_intensity(self) -> float:
+        """White-noise intensity W [m^2/s] of the road shaping filter at the design speed."""
+        return 2.0 * math.pi**2 * self.road_roughness * ISO_N0**2 * self.speed
+
+    @property
+    def road_corner(self) -> float:
+        """Corner wc [rad/s] of the road shaping filter."""
+        return 2.0 * math.pi * self.speed * self.road_cutoff
+
+
+@dataclass(frozen=True)
+class AugmentedModel:
+    """Continuous design model: x_a = (vehicle state, z0), x_a' = A x_a + B u + G w; y = C x_a + D u."""
+
+    A: np.ndarray
+    B: np.ndarray
+    G: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Cz: np.ndarray  # performance outputs (acc5, zr, tire deflection, u)
+    Dz: np.ndarray
+    Qz: np.ndarray  # their weights
+
+
+def augmented_model(p: VehicleParams, s: LqgSettings) -> AugmentedModel:
+    """The linear vehicle with the road shaping filter, sensors and performance outputs."""
+    lm = linearize(p)
+    A = np.zeros((N_AUG, N_AUG))
+    A[:N_STATE, :N_STATE] = lm.A
+    A[:N_STATE, N_STATE:] = lm.Br
+    A[N_STATE:, N_STATE:] = -s.road_corner * np.eye(N_CORNER)
+    B = np.vstack((lm.Bu, np.zeros((N_CORNER, N_CORNER))))
+    G = np.vstack((np.zeros((N_STATE, N_CORNER)), np.eye(N_CORNER)))
+
+    def rows(names):
+        idx = lm.output_rows(names)
+        return np.hstack((lm.C[idx], lm.Dr[idx])), lm.Du[idx]
+
+    C, D = rows(SENSOR_NAMES)
+    c_acc, d_acc = rows(["acc5"])
+    c_zr, d_zr = rows([f"zr{i + 1}" for i in range(N_CORNER)])
+    c_tire = np.hstack((np.eye(N_CORNER), np.zeros((N_CORNER, N_STATE - N_CORNER)), -np.eye(N_CORNER)))
+    Cz = np.vstack((c_acc, c_zr, c_tire, np.zeros((N_CORNER, N_AUG))))
+    Dz = np.vstack((d_acc, d_zr, np.zeros((N_CORNER, N_CORNER)), np.eye(N_CORNER)))
+    Qz = np.diag([s.q1] + [s.q2] * N_CORNER + [s.q3] * N_CORNER + [s.q4] * N_CORNER)
+    return AugmentedModel(A=A, B=B, G=G, C=C, D=D, Cz=Cz, Dz=Dz, Qz=Qz)
+
+
+def zoh_cost(A: np.ndarray, B: np.ndarray, W: np.ndarray, T: float):
+    """Exact discretization of x' = Ax + Bu (u held) and of the cost integral of [x;u]' W [x;u].
+
+    Returns Phi, Gamma and the discrete weights Q, R, N with
+    sum_k x_k'Q x_k + 2 x_k'N u_k + u_k'R u_k = integral of the continuous cost (Van Loan, 1978).
+    """
+    n, m = B.shape
+    abar = np.zeros((n + m, n + m))
+    abar[:n, :n], abar[:n, n:] = A, B
+    big = np.zeros((2 * (n + m), 2 * (n + m)))
+    big[: n + m, : n + m] = -abar.T
+    big[: n + m, n + m:] = W
+    big[n + m:, n + m:] = abar
+    e = expm(big * T)
+    f22 = e[n + m:, n + m:]
+    wd = f22.T @ e[: n + m, n + m:]
+    wd = 0.5 * (wd + wd.T)
+    return f22[:n, :n], f22[:n, n:], wd[:n, :n], wd[n:, n:], wd[:n, n:]
+
+
+def zoh_noise(A: np.ndarray, GWG: np.ndarray, T: float) -> np.ndarray:
+    """Covariance over one period of the state driven by white noise of intensity GWG (Van Loan)."""
+    n = A.shape[0]
+    big = np.zeros((2 * n, 2 * n))
+    big[:n, :n] = -A
+    big[:n, n:] = GWG
+    big[n:, n:] = A.T
+    e = expm(big * T)
+    q = e[n:, n:].T @ e[:n, n:]
+    return 0.5 * (q + q.T)
+
+
+@dataclass(frozen=True)
+class LqgDesign:
+    """Discrete LQG gains on the augmented model at the sample period.
+
+    The current-estimator form is used: x_{k|k} = x_{k|k-1} + M (y_k - C x_{k|k-1} - D u_{k-1}),
+    u_k = -K x_{k|k}, x_{k+1|k} = Phi x_{k|k} + Gamma u_k.
+    """
+
+    settings: LqgSettings
+    model: AugmentedModel
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    Qd: np.ndarray
+    Rd: np.ndarray
+    Nd: np.ndarray
+    K: np.ndarray
+    S: np.ndarray  # LQR Riccati solution
+    M: np.ndarray  # measurement-update gain
+    P: np.ndarray  # a priori error covariance
+    Wd: np.ndarray  # discrete process noise covariance
+    Vd: np.ndarray  # discrete sensor noise covariance
+
+    @property
+    def posterior_covariance(self) -> np.ndarray:
+        """Error covariance after the measurement update, (I - M C) P."""
+        return (np.eye(N_AUG) - self.M @ self.model.C) @ self.P
+
+
+def observability_rank(A: np.ndarray, C: np.ndarray) -> int:
+    """Numerical rank of the observability matrix, scaled per block to avoid overflow."""
+    n = A.shape[0]
+    blocks, row = [], C
+    for _ in range(n):
+        blocks.append(row / max(np.linalg.norm(row), 1e-300))
+        row = row @ A
+    return int(np.linalg.matrix_rank(np.vstack(blocks), tol=1e-9))
+
+
+def design_lqg(p: VehicleParams, s: LqgSettings) -> LqgDesign:
+    """Design the sampled LQG controller for vehicle ``p`` with settings ``s``.
+
+    Raises
+    ------
+    DesignError
+        If the design model is not observable from the sensors, a Riccati equation has no
+        stabilizing solution, or the closed loop is not stable.
+
+    Examples
+    --------
+    >>> d = design_lqg(VehicleParams(), LqgSettings())
+    >>> d.K.shape
+    (4, 18)
+    """
+    am = augmented_model(p, s)
+    T = s.sample_period
+    W = np.block([[am.Cz.T @ am.Qz @ am.Cz, am.Cz.T @ am.Qz @ am.Dz],
+                  [am.Dz.T @ am.Qz @ am.Cz, am.Dz.T @ am.Qz @ am.Dz]])
+    try:
+        Phi, Gamma, Qd, Rd, Nd = zoh_cost(am.A, am.B, W, T)
+        Wd = zoh_noise(am.A, s.road_intensity * am.G @ am.G.T, T)
+    except (ValueError, np.linalg.LinAlgError, OverflowError) as exc:
+        raise DesignError(f"discretization at sample_period = {T} s failed: {exc}") from None
+    if not np.all(np.isfinite(Phi)) or not np.all(np.isfinite(Qd)):
+        raise DesignError(f"discretization at sample_period = {T} s is not finite")
+
+    rank = observability_rank(Phi, am.C)
+    if rank < N_AUG:
+        raise DesignError(
+            f"design model not observable from sensors {', '.join(SENSOR_NAMES)}: rank {rank} of {N_AUG}")
+    sigma = [s.noise_zr] * N_CORNER + [s.noise_acc, s.noise_rate, s.noise_rate]
+    Vd = np.diag(np.square(sigma))
+    try:
+        K, S, _ = control.dlqr(Phi, Gamma, Qd, Rd, Nd)
+        _, P, _ = control.dlqe(Phi, np.eye(N_AUG), am.C, Wd + 1e-18 * np.eye(N_AUG), Vd)
+    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
+        raise DesignError(f"Riccati equation has no stabilizing solution: {exc}") from None
+    K, S, P = np.asarray(K), np.asarray(S), np.asarray(P)
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(P))):
+        raise DesignError("Riccati solution is not finite")
+    M = P @ am.C.T @ np.linalg.inv(am.C @ P @ am.C.T + Vd)
+    design = LqgDesign(settings=s, model=am, Phi=Phi, Gamma=Gamma, Qd=Qd, Rd=Rd, Nd=Nd,
+                       K=K, S=S, M=M, P=P, Wd=Wd, Vd=Vd)
+    radius = float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(design)))))
+    if not radius < 1.0:
+        raise DesignError(f"closed loop not stable: spectral radius {radius:.6f} >= 1")
+    return design
+
+
+def closed_loop_matrix(d: LqgDesign) -> np.ndarray:
+    """Transition matrix of (true state, a priori estimate) under the LQG law on the design model.
+
+    The known D u_{k-1} term of the measurement cancels in the innovation.
+    """
+    Phi, Gam, C, K, M = d.Phi, d.Gamma, d.model.C, d.K, d.M
+    n = N_AUG
+    # u_k = -K (xh + M (C x + D u_{k-1} - C xh - D u_{k-1})) = -K (I - M C) xh - K M C x
+    ux = -K @ M @ C
+    uh = -K @ (np.eye(n) - M @ C)
+    top = np.hstack((Phi + Gam @ ux, Gam @ uh))
+    bottom = np.hstack((Phi @ M @ C + Gam @ ux, Phi @ (np.eye(n) - M @ C) + Gam @ uh))
+    return np.vstack((top, bottom))
+
+
+class LqgRuntime:
+    """The running controller: estimator state and the control law, sample by sample."""
+
+    def __init__(self, design: LqgDesign):
+        self.design = design
+        self.x_prior = np.zeros(N_AUG)
+        self.u = np.zeros(N_CORNER)
+        self.saturated_samples = 0
+        self.samples = 0
+
+    def sample(self, y: np.ndarray) -> np.ndarray:
+        """Measurement update with sensors ``y`` (SENSOR_NAMES order); returns the new force u."""
+        d = self.design
+        innovation = y - d.model.C @ self.x_prior - d.model.D @ self.u
+        x_post = self.x_prior + d.M @ innovation
+        u = -d.K @ x_post
+        limit = d.settings.u_max
+        if np.any(np.abs(u) > limit):
+            self.saturated_samples += 1
+            u = np.clip(u, -limit, limit)
+        self.samples += 1
+        self.u = u
+        self.x_prior = d.Phi @ x_post + d.Gamma @ u
+        return u
+
+    def predict(self) -> None:
+        """Time update over one sample period with u held (no measurement available)."""
+        d = self.design
+        self.x_prior = d.Phi @ self.x_prior + d.Gamma @ self.u
+
+    def get_state(self) -> dict:
+        """Internal state for FMU get/set state."""
+        return {"x_prior": self.x_prior.tolist(), "u": self.u.tolist(),
+                "saturated_samples": self.saturated_samples, "samples": self.samples}
+
+    def set_state(self, state: dict) -> None:
+        """Restore what ``get_state`` returned."""
+        self.x_prior = np.array(state["x_prior"], dtype=float)
+        self.u = np.array(state["u"], dtype=float)
+        self.saturated_samples = int(state["saturated_samples"])
+        self.samples = int(state["samples"])
