@@ -1,0 +1,1 @@
+"""fullcar harness: co-simulation master, systems, scenarios, metrics, plots and CLI."""
