@@ -262,12 +262,16 @@ class LqgRuntime:
         self.saturated_samples = 0
         self.samples = 0
 
-    def sample(self, y: np.ndarray) -> np.ndarray:
-        """Measurement update with sensors ``y`` (SENSOR_NAMES order); returns the new force u."""
+    def sample(self, y: np.ndarray, enabled: bool = True) -> np.ndarray:
+        """Measurement update with sensors ``y`` (SENSOR_NAMES order); returns the new force u.
+
+        With ``enabled`` False the force is zero, and the estimator goes on tracking the
+        plant with that zero force, so switching on later starts from a good estimate.
+        """
         d = self.design
         innovation = y - d.model.C @ self.x_prior - d.model.D @ self.u
         x_post = self.x_prior + d.M @ innovation
-        u = -d.K @ x_post
+        u = -d.K @ x_post if enabled else np.zeros_like(self.u)
         limit = d.settings.u_max
         if np.any(np.abs(u) > limit):
             self.saturated_samples += 1

@@ -1,0 +1,229 @@
+"""Build the four FMUs into artifacts/fmus/, make their modelDescriptions complete, validate them.
+
+    python build_fmu.py [--dest DIR] [--force]
+
+Each FMU carries its own copy of the ``fullcar`` package and its slave module under names
+unique to the build (``fullcar_<hash>``, ``vehicle_plant_<hash>``), because pythonfmu imports
+them by name into the host's ``sys.modules``: two FMUs, two builds of one FMU, or a host that
+has imported another ``fullcar`` must not share code. The hash covers every source file,
+so an unchanged tree rebuilds nothing and a rebuilt FMU is byte-for-byte the same.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import re
+import shutil
+import sys
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+ROOT = Path(__file__).resolve().parent
+FMU_SRC = ROOT / "fmu_src"
+DEFAULT_DEST = ROOT / "artifacts" / "fmus"
+HASH_FILE = "resources/fullcar_build.txt"
+_ZIP_DATE = (2020, 1, 1, 0, 0, 0)
+
+# Host-side packages the bundled code imports (pythonfmu's requirements.txt convention).
+REQUIREMENTS = ("numpy>=1.26,<3", "scipy>=1.11,<2", "control>=0.10.1,<0.11")
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """One FMU: its class, slave script and the variable table that describes it."""
+
+    name: str
+    script: str
+    variables: str  # name of the function in fullcar.interface
+
+
+FMUS: tuple[FmuSpec, ...] = (
+    FmuSpec("VehiclePlant", "vehicle_plant.py", "plant_vars"),
+    FmuSpec("LqgController", "lqg_controller.py", "controller_vars"),
+    FmuSpec("PassiveController", "passive_controller.py", "controller_vars"),
+    FmuSpec("RoadInput", "road_input.py", "road_vars"),
+)
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built or does not validate."""
+
+
+def source_hash(spec: FmuSpec) -> str:
+    """Hash of everything that goes into the FMU (sources, requirements, pythonfmu version)."""
+    import pythonfmu
+
+    h = hashlib.sha256()
+    files = sorted((FMU_SRC / "fullcar").rglob("*.py")) + [FMU_SRC / spec.script, Path(__file__)]
+    for f in files:
+        h.update(f.relative_to(ROOT).as_posix().encode())
+        h.update(f.read_bytes())
+    h.update("\n".join(REQUIREMENTS).encode())
+    h.update(pythonfmu.__version__.encode())
+    return h.hexdigest()[:12]
+
+
+_IMPORT = re.compile(r"^(from|import) fullcar(?=[ .])", re.MULTILINE)
+
+
+def _stage(spec: FmuSpec, digest: str, stage: Path) -> Path:
+    """Copy the slave script and the physics package under build-unique names."""
+    package = f"fullcar_{digest}"
+    shutil.copytree(FMU_SRC / "fullcar", stage / package,
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    text = (FMU_SRC / spec.script).read_text()
+    text = _IMPORT.sub(lambda m: f"{m.group(1)} {package}", text)
+    if re.search(r"^(from|import) fullcar\b(?!_)", text, re.MULTILINE):
+        raise BuildError(f"{spec.script}: an import of fullcar was not redirected to the bundle")
+    script = stage / f"{Path(spec.script).stem}_{digest}.py"
+    script.write_text(text)
+    (stage / "requirements.txt").write_text("\n".join(REQUIREMENTS) + "\n")
+    return script
+
+
+def _patch_model_description(xml: bytes, spec: FmuSpec, digest: str) -> bytes:
+    """Units, ranges, descriptions and the real dependency structure, from fullcar.interface."""
+    from fullcar import interface
+
+    table = {v.name: v for v in getattr(interface, spec.variables)()}
+    root = ET.fromstring(xml)
+    root.set("guid", "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"fullcar/{spec.name}/{digest}")) + "}")
+    root.set("version", digest)
+    root.attrib.pop("generationDateAndTime", None)
+    cosim = root.find("CoSimulation")
+    cosim.set("canGetAndSetFMUstate", "true")
+    cosim.set("canSerializeFMUstate", "true")
+
+    variables = root.find("ModelVariables")
+    index: dict[str, int] = {}
+    units: set[str] = set()
+    for i, sv in enumerate(variables.findall("ScalarVariable"), start=1):
+        name = sv.get("name")
+        index[name] = i
+        var = table[name]
+        if var.description:
+            sv.set("description", var.description)
+        typed = sv[0]
+        if var.type == "Real":
+            if var.unit:
+                typed.set("unit", var.unit)
+                units.add(var.unit)
+                if var.display_unit:
+                    typed.set("displayUnit", var.display_unit)
+            if var.min is not None:
+                typed.set("min", repr(float(var.min)))
+            if var.max is not None:
+                typed.set("max", repr(float(var.max)))
+    if units:
+        defs = ET.Element("UnitDefinitions")
+        for u in sorted(units):
+            unit = ET.SubElement(defs, "Unit", name=u)
+            for display, factor in interface.DISPLAY_UNITS.get(u, ()):
+                ET.SubElement(unit, "DisplayUnit", name=display, factor=repr(factor))
+        root.insert(list(root).index(root.find("CoSimulation")) + 1, defs)
+
+    structure = root.find("ModelStructure")
+    for child in list(structure):
+        structure.remove(child)
+    outputs = [v for v in table.values() if v.causality == "output"]
+    params = [v.name for v in table.values() if v.causality == "parameter"]
+    if outputs:
+        out_node = ET.SubElement(structure, "Outputs")
+        init_node = ET.SubElement(structure, "InitialUnknowns")
+        for v in sorted(outputs, key=lambda v: index[v.name]):
+            deps = sorted(index[d] for d in v.depends_on)
+            ET.SubElement(out_node, "Unknown", index=str(index[v.name]),
+                          dependencies=" ".join(map(str, deps)))
+            init_deps = sorted(set(deps) | ({index[p] for p in params} if v.init_params else set()))
+            ET.SubElement(init_node, "Unknown", index=str(index[v.name]),
+                          dependencies=" ".join(map(str, init_deps)))
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def _rezip(src: Path, dest: Path, spec: FmuSpec, digest: str) -> None:
+    """Rewrite the FMU with the patched modelDescription and fixed timestamps (reproducible)."""
+    with zipfile.ZipFile(src) as zin:
+        names = sorted(n for n in zin.namelist() if not n.endswith("/"))
+        tmp = dest.with_suffix(".fmu.part")
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
+            for name in names:
+                data = zin.read(name)
+                if name == "modelDescription.xml":
+                    data = _patch_model_description(data, spec, digest)
+                zout.writestr(zipfile.ZipInfo(name, _ZIP_DATE), data, compress_type=zipfile.ZIP_DEFLATED)
+            zout.writestr(zipfile.ZipInfo(HASH_FILE, _ZIP_DATE), digest + "\n")
+    tmp.replace(dest)  # atomic: a run using the old FMU keeps its extracted copy
+
+
+def built_hash(fmu: Path) -> str | None:
+    """The source hash an existing FMU was built from, or None."""
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            return z.read(HASH_FILE).decode().strip()
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return None
+
+
+def validate(fmu: Path) -> list[str]:
+    """fmpy's validation problems of ``fmu`` (empty when it is valid)."""
+    from fmpy.validation import validate_fmu
+
+    return list(validate_fmu(str(fmu)))
+
+
+def build_one(spec: FmuSpec, dest: Path, force: bool = False) -> Path:
+    """Build (if its sources changed) and validate one FMU; return its path."""
+    from pythonfmu import FmuBuilder
+
+    digest = source_hash(spec)
+    target = dest / f"{spec.name}.fmu"
+    if not force and built_hash(target) == digest and not validate(target):
+        return target
+    with tempfile.TemporaryDirectory(prefix="fullcar_build_") as tmp:
+        stage = Path(tmp) / "stage"
+        stage.mkdir()
+        script = _stage(spec, digest, stage)
+        raw = Path(tmp) / f"{spec.name}.raw.fmu"
+        sys.path.insert(0, str(stage))
+        try:
+            FmuBuilder.build_FMU(script, dest=raw,
+                                 project_files=[stage / f"fullcar_{digest}", stage / "requirements.txt"])
+        finally:
+            sys.path.remove(str(stage))
+            for mod in [m for m in sys.modules if m.endswith(digest) or f"_{digest}." in m]:
+                del sys.modules[mod]
+        dest.mkdir(parents=True, exist_ok=True)
+        _rezip(raw, target, spec, digest)
+    problems = validate(target)
+    if problems:
+        raise BuildError(f"{target.name} does not validate:\n  " + "\n  ".join(problems))
+    return target
+
+
+def build_all(dest: Path = DEFAULT_DEST, force: bool = False) -> list[Path]:
+    """Build every FMU into ``dest``; raise BuildError on any validation problem."""
+    return [build_one(spec, Path(dest), force) for spec in FMUS]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dest", type=Path, default=DEFAULT_DEST, help="output folder (default artifacts/fmus)")
+    parser.add_argument("--force", action="store_true", help="rebuild even if the sources are unchanged")
+    args = parser.parse_args(argv)
+    try:
+        for path in build_all(args.dest, args.force):
+            print(f"{path}: 0 validation problems")
+    except BuildError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

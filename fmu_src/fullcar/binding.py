@@ -1,0 +1,170 @@
+"""Binds a model core to a pythonfmu slave: variables, FMI call order, errors, FMU state.
+
+pythonfmu 0.7 can report only three outcomes: OK, Discard (``do_step`` returning False)
+and Fatal (any Python exception, with the text dropped). So every refusal is first logged
+with status Error and a message naming the variable or the cause, then:
+
+- a refused ``fmi2Set*`` or initialization call raises (the host sees fmi2Fatal from the
+  glue code, but the instance keeps its previous, valid values and stays usable);
+- a refused ``fmi2DoStep`` returns Discard and leaves the state at the start of the step.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+from .interface import Var
+
+_PHASES = ("instantiated", "initialization", "stepping", "terminated")
+
+
+class CallRefused(Exception):
+    """An FMI call was refused; the message says why."""
+
+
+def _coerce(var: Var, value: Any) -> Any:
+    """Check an incoming value against the variable's type and range."""
+    if var.type == "Real":
+        x = float(value)
+        if not math.isfinite(x):
+            raise CallRefused(f"{var.name} = {value!r} is not finite")
+        if var.min is not None and x < var.min:
+            raise CallRefused(f"{var.name} = {x!r} is below its minimum {var.min!r}")
+        if var.max is not None and x > var.max:
+            raise CallRefused(f"{var.name} = {x!r} is above its maximum {var.max!r}")
+        return x
+    if var.type == "Integer":
+        return int(value)
+    if var.type == "Boolean":
+        return bool(value)
+    return str(value)
+
+
+class Binding:
+    """The FMI-facing side of a core (see ``fullcar.cores``) inside a pythonfmu slave."""
+
+    def __init__(self, slave: Any, core: Any):
+        # pythonfmu types are imported here so the physics package never needs pythonfmu
+        from pythonfmu import Boolean, Integer, Real, String
+        from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+
+        self.slave = slave
+        self.core = core
+        self.phase = "instantiated"
+        self.time = 0.0
+        self._error_status = Fmi2Status.error
+        kinds = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+        for var in core.variables:
+            initial = Fmi2Initial.calculated if var.causality == "output" else None
+            getter = self._getter(var)
+            setter = None if var.causality == "output" else self._setter(var)
+            slave.register_variable(kinds[var.type](
+                var.name, causality=Fmi2Causality[var.causality],
+                variability=Fmi2Variability[var.resolved_variability], initial=initial,
+                description=var.description or None, getter=getter, setter=setter))
+
+    # -- logging -----------------------------------------------------------------
+    def refuse(self, message: str) -> None:
+        """Log ``message`` with status Error, so the host sees why the call failed."""
+        self.slave.log(f"{self.slave.instance_name}: {message}", self._error_status)
+
+    def _guard(self, what: str, fn: Callable[[], Any]) -> Any:
+        try:
+            return fn()
+        except Exception as exc:  # every failure must reach the host's log with its text
+            self.refuse(f"{what}: {exc}")
+            raise
+
+    # -- variables ---------------------------------------------------------------
+    def _getter(self, var: Var) -> Callable[[], Any]:
+        core, name = self.core, var.name
+        if var.causality == "output":
+            return lambda: core.output(name)
+        return lambda: core.values[name]
+
+    def _setter(self, var: Var) -> Callable[[Any], None]:
+        def set_value(value: Any) -> None:
+            def apply() -> None:
+                if self.phase == "terminated":
+                    raise CallRefused(f"cannot set {var.name} after terminate")
+                if (self.phase == "stepping" and var.causality == "parameter"
+                        and var.resolved_variability == "fixed"):
+                    raise CallRefused(f"{var.name} is a fixed parameter: set it before initialization ends")
+                self.core.set_value(var.name, _coerce(var, value))
+            self._guard(f"set {var.name}", apply)
+        return set_value
+
+    # -- FMI calls ---------------------------------------------------------------
+    def setup_experiment(self, start_time: float) -> None:
+        """Remember the start time; the first step must begin there."""
+        self.time = float(start_time)
+        self.core.start(self.time)
+
+    def enter_initialization_mode(self) -> None:
+        """Build the model from the parameters set so far (outputs are then available)."""
+        def enter() -> None:
+            if self.phase != "instantiated":
+                raise CallRefused(f"enterInitializationMode in phase {self.phase}")
+            self.core.setup()
+            self.phase = "initialization"
+        self._guard("enterInitializationMode", enter)
+
+    def exit_initialization_mode(self) -> None:
+        """Finish the model with the final parameters (controller design happens here)."""
+        def leave() -> None:
+            if self.phase != "initialization":
+                raise CallRefused(f"exitInitializationMode in phase {self.phase}")
+            self.core.setup()
+            self.phase = "stepping"
+        self._guard("exitInitializationMode", leave)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        """Advance the core; on any refusal log it and report Discard."""
+        try:
+            if self.phase != "stepping":
+                raise CallRefused(f"doStep in phase {self.phase} (initialization not finished)")
+            if not (step_size > 0.0 and math.isfinite(step_size)):
+                raise CallRefused(f"doStep with step size {step_size!r}: must be positive and finite")
+            if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)) + 1e-6 * step_size:
+                raise CallRefused(f"doStep at t = {current_time!r} but the FMU is at t = {self.time!r}")
+            self.core.step(self.time, step_size)
+        except Exception as exc:
+            self.refuse(f"doStep at t = {current_time!r}: {exc}")
+            return False
+        self.time = current_time + step_size
+        return True
+
+    def terminate(self) -> None:
+        """Enter the terminated phase (a second terminate is harmless)."""
+        self.phase = "terminated"
+
+    def get_state(self) -> dict:
+        """The whole internal state, JSON-serializable."""
+        return {"phase": self.phase, "time": self.time, "values": dict(self.core.values),
+                "core": self.core.get_state()}
+
+    def set_state(self, state: dict) -> None:
+        """Restore what ``get_state`` returned."""
+        def restore() -> None:
+            self.core.values.update(state["values"])
+            self.core.setup()
+            self.core.set_state(state["core"])
+            self.phase = state["phase"]
+            self.time = float(state["time"])
+        self._guard("setFMUstate", restore)
+
+
+def attach(slave: Any, core: Any) -> Binding:
+    """Bind ``core`` to ``slave`` and route the slave's FMI methods through the binding.
+
+    The FMU class keeps only what pythonfmu requires in its own source (a direct
+    ``Fmi2Slave`` subclass and ``do_step``); the rest is set on the instance here.
+    """
+    binding = Binding(slave, core)
+    slave.setup_experiment = lambda start_time, stop_time=None, tolerance=None: binding.setup_experiment(start_time)
+    slave.enter_initialization_mode = binding.enter_initialization_mode
+    slave.exit_initialization_mode = binding.exit_initialization_mode
+    slave.terminate = binding.terminate
+    slave._get_fmu_state = binding.get_state
+    slave._set_fmu_state = binding.set_state
+    return binding

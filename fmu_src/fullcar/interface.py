@@ -1,0 +1,160 @@
+"""The FMU interface contract: every variable of the four FMUs, declared once.
+
+The FMU classes register these variables, and ``build_fmu.py`` writes the units,
+descriptions, ranges and dependencies into each modelDescription from the same tables.
+"""
+from __future__ import annotations
+
+from dataclasses import MISSING, dataclass, fields
+from typing import Any, Optional
+
+from .design import SENSOR_NAMES, LqgSettings
+from .linear import FORCE_INPUTS, OUTPUT_NAMES, ROAD_INPUTS
+from .model import N_CORNER
+from .params import PARAMETER_TABLE
+from .road import RoadSettings
+
+ALL_INPUTS = "*"  # marker: the output depends on every input
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU variable.
+
+    ``depends_on`` lists, for an output, the inputs it depends on directly (feedthrough);
+    ``init_params`` says whether its initial value depends on the parameters.
+    """
+
+    name: str
+    causality: str  # "parameter" | "input" | "output"
+    type: str = "Real"  # "Real" | "Integer" | "Boolean" | "String"
+    start: Any = None
+    unit: Optional[str] = None
+    description: str = ""
+    variability: Optional[str] = None  # default: fixed parameters, continuous/discrete signals
+    min: Optional[float] = None
+    max: Optional[float] = None
+    depends_on: tuple[str, ...] = ()
+    init_params: bool = False
+    display_unit: Optional[str] = None
+
+    @property
+    def resolved_variability(self) -> str:
+        """Variability as written in the modelDescription."""
+        if self.variability:
+            return self.variability
+        if self.causality == "parameter":
+            return "fixed"
+        return "continuous" if self.type == "Real" else "discrete"
+
+
+# Units used by the FMUs with display units an engineer reads more easily.
+DISPLAY_UNITS: dict[str, tuple[tuple[str, float], ...]] = {
+    "m": (("mm", 1000.0),),
+    "rad": (("deg", 57.29577951308232),),
+    "rad/s": (("deg/s", 57.29577951308232),),
+    "rad/s2": (("deg/s2", 57.29577951308232),),
+}
+
+_DOF_UNITS = ("m",) * 5 + ("rad", "rad")
+_DOF_NAMES = ("front-left wheel", "front-right wheel", "rear-left wheel", "rear-right wheel",
+              "body heave", "body pitch", "body roll")
+
+
+def _rate_unit(unit: str, order: int) -> str:
+    return unit + ("/s" if order == 1 else "/s2")
+
+
+def vehicle_parameter_vars() -> list[Var]:
+    """The vehicle parameters (paper defaults), shared by the plant and the controllers."""
+    return [Var(p.name, "parameter", start=p.default, unit=p.unit, description=p.description,
+                min=0.0) for p in PARAMETER_TABLE]
+
+
+def _plant_outputs() -> list[Var]:
+    out: list[Var] = []
+    road, force = list(ROAD_INPUTS), list(FORCE_INPUTS)
+    for i, (unit, what) in enumerate(zip(_DOF_UNITS, _DOF_NAMES)):
+        out.append(Var(f"z{i + 1}", "output", unit=unit, description=f"displacement of {what}",
+                       display_unit=DISPLAY_UNITS[unit][0][0]))
+    for i, (unit, what) in enumerate(zip(_DOF_UNITS, _DOF_NAMES)):
+        out.append(Var(f"v{i + 1}", "output", unit=_rate_unit(unit, 1), description=f"velocity of {what}"))
+    for i, (unit, what) in enumerate(zip(_DOF_UNITS, _DOF_NAMES)):
+        # a wheel's acceleration feels its own tire (road) and every actuator through the body
+        deps = tuple(force) + ((road[i],) if i < N_CORNER else ())
+        out.append(Var(f"acc{i + 1}", "output", unit=_rate_unit(unit, 2), description=f"acceleration of {what}",
+                       depends_on=deps, init_params=True))
+    for i in range(N_CORNER):
+        out.append(Var(f"zr{i + 1}", "output", unit="m", description=f"suspension deflection, corner {i + 1}",
+                       display_unit="mm"))
+    for i in range(N_CORNER):
+        out.append(Var(f"vr{i + 1}", "output", unit="m/s", description=f"suspension deflection rate, corner {i + 1}"))
+    for i in range(N_CORNER):
+        out.append(Var(f"Ft{i + 1}", "output", unit="N",
+                       description=f"dynamic tire force, corner {i + 1} (eq. 4; positive when the tire extends)",
+                       depends_on=(road[i],), init_params=True))
+    assert tuple(v.name for v in out) == OUTPUT_NAMES
+    return out
+
+
+def plant_vars() -> list[Var]:
+    """Variables of the VehiclePlant FMU."""
+    inputs = [Var(n, "input", start=0.0, unit="m", description=f"road elevation under corner {i + 1}")
+              for i, n in enumerate(ROAD_INPUTS)]
+    inputs += [Var(n, "input", start=0.0, unit="N", description=f"actuator force, corner {i + 1}")
+               for i, n in enumerate(FORCE_INPUTS)]
+    params = vehicle_parameter_vars() + [
+        Var("linear", "parameter", type="Boolean", start=False,
+            description="run the model linearized about equilibrium"),
+        Var("max_substep", "parameter", start=1e-3, unit="s", min=1e-6,
+            description="longest internal Runge-Kutta substep of the nonlinear plant"),
+    ]
+    return inputs + _plant_outputs() + params
+
+
+_SETTING_META: dict[str, tuple[str, str]] = {
+    # name: (unit, description); units are what the design module documents
+    "q1": ("", "LQR weight on body heave acceleration squared"),
+    "q2": ("", "LQR weight on each suspension deflection squared"),
+    "q3": ("", "LQR weight on each tire deflection squared"),
+    "q4": ("", "LQR weight on each actuator force squared"),
+    "sample_period": ("s", "controller sample period (u held in between)"),
+    "speed": ("m/s", "vehicle speed of the design road model"),
+    "road_roughness": ("m3", "ISO 8608 Gd(n0) of the design road model"),
+    "road_cutoff": ("1/m", "corner spatial frequency of the road shaping filter [cycles/m]"),
+    "noise_zr": ("m", "standard deviation of suspension deflection sensor noise"),
+    "noise_acc": ("m/s2", "standard deviation of heave accelerometer noise"),
+    "noise_rate": ("rad/s", "standard deviation of pitch/roll rate gyro noise"),
+    "u_max": ("N", "actuator force limit (saturation)"),
+}
+
+
+def controller_vars(name_of_design: str = "LQG") -> list[Var]:
+    """Variables of LqgController and PassiveController (identical, so either swaps in)."""
+    inputs = [Var(n, "input", start=0.0, unit=u, description=f"sensor: plant output {n}")
+              for n, u in zip(SENSOR_NAMES, ("m",) * 4 + ("m/s2", "rad/s", "rad/s"))]
+    outputs = [Var(n, "output", unit="N", description=f"actuator force command, corner {i + 1}")
+               for i, n in enumerate(FORCE_INPUTS)]
+    outputs.append(Var("saturated_samples", "output", type="Integer",
+                       description="number of samples at which the actuator limit u_max clipped the force"))
+    params = [Var(f.name, "parameter", start=f.default, unit=_SETTING_META[f.name][0] or None,
+                  description=f"{name_of_design}: {_SETTING_META[f.name][1]}", min=0.0)
+              for f in fields(LqgSettings)]
+    params += vehicle_parameter_vars()
+    params.append(Var("active", "parameter", type="Boolean", start=True, variability="tunable",
+                      description="control on (true) or zero force (false); may change during the run"))
+    return inputs + outputs + params
+
+
+def road_vars() -> list[Var]:
+    """Variables of the RoadInput FMU (parameters: the fields of RoadSettings)."""
+    outputs = [Var(n, "output", unit="m", description=f"road elevation under corner {i + 1}",
+                   init_params=True, display_unit="mm")
+               for i, n in enumerate(ROAD_INPUTS)]
+    params = []
+    for f in fields(RoadSettings):
+        default = f.default if f.default is not MISSING else f.default_factory()  # type: ignore[misc]
+        kind = {bool: "Boolean", int: "Integer", str: "String"}.get(type(default), "Real")
+        params.append(Var(f.name, "parameter", type=kind, start=default, unit=f.metadata.get("unit"),
+                          description=f.metadata.get("description", f.name.replace("_", " "))))
+    return outputs + params
