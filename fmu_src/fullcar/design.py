@@ -28,10 +28,10 @@ from scipy.linalg import expm
 from .linear import linearize
 from .model import N_CORNER, N_DOF, N_STATE
 from .params import ParameterError, VehicleParams
+from .road import ISO8608_N0 as ISO_N0
 
 N_AUG = N_STATE + N_CORNER  # vehicle states plus one road state per wheel
 SENSOR_NAMES: tuple[str, ...] = ("zr1", "zr2", "zr3", "zr4", "acc5", "v6", "v7")
-ISO_N0 = 0.1  # [cycles/m] reference spatial frequency of ISO 8608
 
 
 class DesignError(ValueError):

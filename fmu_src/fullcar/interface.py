@@ -5,7 +5,7 @@ descriptions, ranges and dependencies into each modelDescription from the same t
 """
 from __future__ import annotations
 
-from dataclasses import MISSING, dataclass, fields
+from dataclasses import dataclass, fields
 from typing import Any, Optional
 
 from .design import SENSOR_NAMES, LqgSettings
@@ -146,6 +146,29 @@ def controller_vars(name_of_design: str = "LQG") -> list[Var]:
     return inputs + outputs + params
 
 
+_ROAD_META: dict[str, tuple[Optional[str], str]] = {
+    "profile": (None, "road profile: zero, white_noise, iso8608, bump or sine"),
+    "speed": ("m/s", "vehicle speed"),
+    "wheelbase": ("m", "distance between axles: the rear wheels see the front track wheelbase/speed later"),
+    "seed": (None, "random seed of the stochastic profiles (same seed, same road)"),
+    "coherence": ("1", "left/right coherence of stochastic tracks (0 independent, 1 identical)"),
+    "iso_class": (None, "ISO 8608 road class A..H"),
+    "n_min": ("1/m", "lowest spatial frequency of the iso8608 track [cycles/m]"),
+    "n_max": ("1/m", "highest spatial frequency of the iso8608 track [cycles/m]"),
+    "white_noise_rms": ("m", "RMS elevation of the white_noise profile"),
+    "white_noise_bandwidth": ("Hz", "white_noise: flat temporal PSD from 0 to this frequency"),
+    "bump_height": ("m", "bump height (negative: pothole)"),
+    "bump_length": ("m", "bump length"),
+    "bump_position": ("m", "distance of the bump's start ahead of the front axle at t = 0"),
+    "bump_sides": (None, "bump under both, left (1, 3) or right (2, 4) wheels"),
+    "sine_amplitude": ("m", "sine amplitude"),
+    "sine_frequency": ("Hz", "sine temporal frequency at the given speed"),
+    "sine_phase_right": ("rad", "phase of the right track's sine relative to the left"),
+    "road_length": ("m", "length of a stochastic track (it repeats periodically)"),
+    "spatial_step": ("m", "grid step of the stochastic tracks"),
+}
+
+
 def road_vars() -> list[Var]:
     """Variables of the RoadInput FMU (parameters: the fields of RoadSettings)."""
     outputs = [Var(n, "output", unit="m", description=f"road elevation under corner {i + 1}",
@@ -153,8 +176,8 @@ def road_vars() -> list[Var]:
                for i, n in enumerate(ROAD_INPUTS)]
     params = []
     for f in fields(RoadSettings):
-        default = f.default if f.default is not MISSING else f.default_factory()  # type: ignore[misc]
+        default = f.default
         kind = {bool: "Boolean", int: "Integer", str: "String"}.get(type(default), "Real")
-        params.append(Var(f.name, "parameter", type=kind, start=default, unit=f.metadata.get("unit"),
-                          description=f.metadata.get("description", f.name.replace("_", " "))))
+        unit, text = _ROAD_META[f.name]
+        params.append(Var(f.name, "parameter", type=kind, start=default, unit=unit, description=text))
     return outputs + params

@@ -1,0 +1,7 @@
+"""Test configuration: make the bundled physics package importable as ``fullcar``."""
+import sys
+from pathlib import Path
+
+_FMU_SRC = str(Path(__file__).resolve().parent.parent / "fmu_src")
+if _FMU_SRC not in sys.path:
+    sys.path.insert(0, _FMU_SRC)
