@@ -1,0 +1,79 @@
+"""Low-level FMPy access to an FMU for tests, with the FMU's log captured in a list."""
+from __future__ import annotations
+
+from ctypes import byref
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import calloc, free
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.logging import addLoggerProxy
+
+STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+
+@dataclass
+class OpenFmu:
+    """An instantiated FMU, its variables by name and its captured log lines."""
+
+    fmu: FMU2Slave
+    md: object
+    vr: dict[str, int]
+    log: list[str] = field(default_factory=list)
+    callbacks: object = None
+
+    def set(self, **values) -> None:
+        """Set variables by name with the setter of their type."""
+        for name, value in values.items():
+            var = self.var(name)
+            setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
+                      "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}[var.type]
+            setter([var.valueReference], [value])
+
+    def get(self, *names):
+        """Values of the named variables (one call per name)."""
+        out = []
+        for name in names:
+            var = self.var(name)
+            getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger,
+                      "Boolean": self.fmu.getBoolean, "String": self.fmu.getString}[var.type]
+            out.append(getter([var.valueReference])[0])
+        return out
+
+    def var(self, name):
+        return next(v for v in self.md.modelVariables if v.name == name)
+
+    def init(self, start: float = 0.0) -> None:
+        self.fmu.setupExperiment(startTime=start)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def close(self) -> None:
+        for call in (self.fmu.terminate, self.fmu.freeInstance):
+            try:
+                call()
+            except Exception:
+                pass
+
+
+def open_fmu(path: Path, instance: str = "instance", unzipdir: str | None = None) -> OpenFmu:
+    """Instantiate ``path`` with logging on; log messages go to the returned object's ``log``."""
+    md = read_model_description(str(path))
+    d = unzipdir or extract(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=instance)
+    opened = OpenFmu(fmu=fmu, md=md, vr={v.name: v.valueReference for v in md.modelVariables})
+
+    def logger(component, name, status, category, message):
+        opened.log.append(f"[{STATUS[status]}] {message.decode('utf-8', 'replace')}")
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(callbacks))
+    opened.callbacks = (callbacks, logger)
+    fmu.instantiate(callbacks=callbacks, loggingOn=True)
+    return opened
