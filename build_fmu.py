@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import importlib
 import re
 import shutil
 import sys
@@ -20,6 +21,7 @@ import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from xml.etree import ElementTree as ET
 
 ROOT = Path(__file__).resolve().parent
@@ -53,15 +55,16 @@ class BuildError(RuntimeError):
     """An FMU could not be built or does not validate."""
 
 
-def source_hash(spec: FmuSpec) -> str:
+def source_hash(spec: FmuSpec, src: Path = FMU_SRC) -> str:
     """Hash of everything that goes into the FMU (sources, requirements, pythonfmu version)."""
     import pythonfmu
 
     h = hashlib.sha256()
-    files = sorted((FMU_SRC / "fullcar").rglob("*.py")) + [FMU_SRC / spec.script, Path(__file__)]
+    files = sorted((src / "fullcar").rglob("*.py")) + [src / spec.script]
     for f in files:
-        h.update(f.relative_to(ROOT).as_posix().encode())
+        h.update(f.relative_to(src).as_posix().encode())
         h.update(f.read_bytes())
+    h.update(Path(__file__).read_bytes())
     h.update("\n".join(REQUIREMENTS).encode())
     h.update(pythonfmu.__version__.encode())
     return h.hexdigest()[:12]
@@ -70,12 +73,12 @@ def source_hash(spec: FmuSpec) -> str:
 _IMPORT = re.compile(r"^(from|import) fullcar(?=[ .])", re.MULTILINE)
 
 
-def _stage(spec: FmuSpec, digest: str, stage: Path) -> Path:
+def _stage(spec: FmuSpec, digest: str, stage: Path, src: Path) -> Path:
     """Copy the slave script and the physics package under build-unique names."""
     package = f"fullcar_{digest}"
-    shutil.copytree(FMU_SRC / "fullcar", stage / package,
+    shutil.copytree(src / "fullcar", stage / package,
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    text = (FMU_SRC / spec.script).read_text()
+    text = (src / spec.script).read_text()
     text = _IMPORT.sub(lambda m: f"{m.group(1)} {package}", text)
     if re.search(r"^(from|import) fullcar\b(?!_)", text, re.MULTILINE):
         raise BuildError(f"{spec.script}: an import of fullcar was not redirected to the bundle")
@@ -85,10 +88,8 @@ def _stage(spec: FmuSpec, digest: str, stage: Path) -> Path:
     return script
 
 
-def _patch_model_description(xml: bytes, spec: FmuSpec, digest: str) -> bytes:
-    """Units, ranges, descriptions and the real dependency structure, from fullcar.interface."""
-    from fullcar import interface
-
+def _patch_model_description(xml: bytes, spec: FmuSpec, digest: str, interface: ModuleType) -> bytes:
+    """Units, ranges, descriptions and the real dependency structure, from the bundle's interface."""
     table = {v.name: v for v in getattr(interface, spec.variables)()}
     root = ET.fromstring(xml)
     root.set("guid", "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"fullcar/{spec.name}/{digest}")) + "}")
@@ -145,7 +146,7 @@ def _patch_model_description(xml: bytes, spec: FmuSpec, digest: str) -> bytes:
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-def _rezip(src: Path, dest: Path, spec: FmuSpec, digest: str) -> None:
+def _rezip(src: Path, dest: Path, spec: FmuSpec, digest: str, interface: ModuleType) -> None:
     """Rewrite the FMU with the patched modelDescription and fixed timestamps (reproducible)."""
     with zipfile.ZipFile(src) as zin:
         names = sorted(n for n in zin.namelist() if not n.endswith("/"))
@@ -154,7 +155,7 @@ def _rezip(src: Path, dest: Path, spec: FmuSpec, digest: str) -> None:
             for name in names:
                 data = zin.read(name)
                 if name == "modelDescription.xml":
-                    data = _patch_model_description(data, spec, digest)
+                    data = _patch_model_description(data, spec, digest, interface)
                 zout.writestr(zipfile.ZipInfo(name, _ZIP_DATE), data, compress_type=zipfile.ZIP_DEFLATED)
             zout.writestr(zipfile.ZipInfo(HASH_FILE, _ZIP_DATE), digest + "\n")
     tmp.replace(dest)  # atomic: a run using the old FMU keeps its extracted copy
@@ -176,38 +177,39 @@ def validate(fmu: Path) -> list[str]:
     return list(validate_fmu(str(fmu)))
 
 
-def build_one(spec: FmuSpec, dest: Path, force: bool = False) -> Path:
-    """Build (if its sources changed) and validate one FMU; return its path."""
+def build_one(spec: FmuSpec, dest: Path, force: bool = False, src: Path = FMU_SRC) -> Path:
+    """Build (if its sources changed) and validate one FMU from the tree ``src``; return its path."""
     from pythonfmu import FmuBuilder
 
-    digest = source_hash(spec)
+    digest = source_hash(spec, src)
     target = dest / f"{spec.name}.fmu"
     if not force and built_hash(target) == digest and not validate(target):
         return target
     with tempfile.TemporaryDirectory(prefix="fullcar_build_") as tmp:
         stage = Path(tmp) / "stage"
         stage.mkdir()
-        script = _stage(spec, digest, stage)
+        script = _stage(spec, digest, stage, Path(src))
         raw = Path(tmp) / f"{spec.name}.raw.fmu"
         sys.path.insert(0, str(stage))
         try:
             FmuBuilder.build_FMU(script, dest=raw,
                                  project_files=[stage / f"fullcar_{digest}", stage / "requirements.txt"])
+            interface = importlib.import_module(f"fullcar_{digest}.interface")
+            dest.mkdir(parents=True, exist_ok=True)
+            _rezip(raw, target, spec, digest, interface)
         finally:
             sys.path.remove(str(stage))
             for mod in [m for m in sys.modules if m.endswith(digest) or f"_{digest}." in m]:
                 del sys.modules[mod]
-        dest.mkdir(parents=True, exist_ok=True)
-        _rezip(raw, target, spec, digest)
     problems = validate(target)
     if problems:
         raise BuildError(f"{target.name} does not validate:\n  " + "\n  ".join(problems))
     return target
 
 
-def build_all(dest: Path = DEFAULT_DEST, force: bool = False) -> list[Path]:
+def build_all(dest: Path = DEFAULT_DEST, force: bool = False, src: Path = FMU_SRC) -> list[Path]:
     """Build every FMU into ``dest``; raise BuildError on any validation problem."""
-    return [build_one(spec, Path(dest), force) for spec in FMUS]
+    return [build_one(spec, Path(dest), force, src) for spec in FMUS]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,3 +5,14 @@ from pathlib import Path
 _FMU_SRC = str(Path(__file__).resolve().parent.parent / "fmu_src")
 if _FMU_SRC not in sys.path:
     sys.path.insert(0, _FMU_SRC)
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def fmus():
+    """The four FMUs, built by build_fmu.py (a no-op when the sources are unchanged)."""
+    import build_fmu
+
+    paths = build_fmu.build_all()
+    return {p.stem: p for p in paths}

@@ -39,7 +39,8 @@ class OpenFmu:
             var = self.var(name)
             getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger,
                       "Boolean": self.fmu.getBoolean, "String": self.fmu.getString}[var.type]
-            out.append(getter([var.valueReference])[0])
+            value = getter([var.valueReference])[0]
+            out.append(value.decode() if isinstance(value, bytes) else value)
         return out
 
     def var(self, name):

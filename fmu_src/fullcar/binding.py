@@ -1,12 +1,20 @@
 """Binds a model core to a pythonfmu slave: variables, FMI call order, errors, FMU state.
 
-pythonfmu 0.7 can report only three outcomes: OK, Discard (``do_step`` returning False)
-and Fatal (any Python exception, with the text dropped). So every refusal is first logged
-with status Error and a message naming the variable or the cause, then:
+pythonfmu 0.7's glue code turns a Python exception into fmi2Fatal and, worse, frees the
+Python instance while doing so (``handle_py_exception`` calls ``cleanPyObject``): the next
+call on that instance dereferences freed memory and can crash the host. So no exception
+may leave this module. Every refusal is logged with status Error and a message naming
+the variable or the cause, and then:
 
-- a refused ``fmi2Set*`` or initialization call raises (the host sees fmi2Fatal from the
-  glue code, but the instance keeps its previous, valid values and stays usable);
-- a refused ``fmi2DoStep`` returns Discard and leaves the state at the start of the step.
+- a refused ``fmi2Set*`` keeps the previous, valid value; the instance will not step
+  (``fmi2DoStep`` returns Discard, logging why) until the variable gets a valid value;
+- a refused initialization (e.g. a controller design that is not stabilizing) makes
+  every later ``fmi2DoStep`` return Discard with the reason;
+- a refused ``fmi2DoStep`` returns Discard and leaves the state at the start of the step;
+- a get or set on an unknown value reference is logged and ignored (NaN for a Real get).
+
+A host that wants the refusal as a status must watch for log messages with status Error
+(the fullcar harness does; FMPy forwards them when instantiated with ``loggingOn``).
 """
 from __future__ import annotations
 
@@ -15,7 +23,7 @@ from typing import Any, Callable
 
 from .interface import Var
 
-_PHASES = ("instantiated", "initialization", "stepping", "terminated")
+_FALLBACK = {"Real": float("nan"), "Integer": 0, "Boolean": False, "String": ""}
 
 
 class CallRefused(Exception):
@@ -53,6 +61,8 @@ class Binding:
         self.phase = "instantiated"
         self.time = 0.0
         self._error_status = Fmi2Status.error
+        self.refused: dict[str, str] = {}  # variable -> why its last value was refused
+        self.failure: str | None = None  # why initialization failed, if it did
         kinds = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
         for var in core.variables:
             initial = Fmi2Initial.calculated if var.causality == "output" else None
@@ -62,37 +72,68 @@ class Binding:
                 var.name, causality=Fmi2Causality[var.causality],
                 variability=Fmi2Variability[var.resolved_variability], initial=initial,
                 description=var.description or None, getter=getter, setter=setter))
+        for kind in ("Real", "Integer", "Boolean", "String"):
+            for verb in ("get", "set"):
+                name = f"{verb}_{kind.lower()}"
+                setattr(slave, name, self._safe_access(getattr(slave, name), kind))
 
     # -- logging -----------------------------------------------------------------
     def refuse(self, message: str) -> None:
         """Log ``message`` with status Error, so the host sees why the call failed."""
         self.slave.log(f"{self.slave.instance_name}: {message}", self._error_status)
 
-    def _guard(self, what: str, fn: Callable[[], Any]) -> Any:
+    def _guard(self, what: str, fn: Callable[[], Any], fallback: Any = None) -> Any:
         try:
             return fn()
-        except Exception as exc:  # every failure must reach the host's log with its text
+        except Exception as exc:  # nothing may propagate into pythonfmu's glue (see module doc)
             self.refuse(f"{what}: {exc}")
-            raise
+            return fallback
 
     # -- variables ---------------------------------------------------------------
     def _getter(self, var: Var) -> Callable[[], Any]:
         core, name = self.core, var.name
-        if var.causality == "output":
-            return lambda: core.output(name)
-        return lambda: core.values[name]
+        if var.causality != "output":
+            return lambda: core.values[name]
+        fallback = _FALLBACK[var.type]
+
+        def get_output() -> Any:
+            try:
+                return core.output(name)
+            except Exception as exc:
+                self.refuse(f"get {name}: {exc}")
+                return fallback
+        return get_output
 
     def _setter(self, var: Var) -> Callable[[Any], None]:
         def set_value(value: Any) -> None:
-            def apply() -> None:
-                if self.phase == "terminated":
-                    raise CallRefused(f"cannot set {var.name} after terminate")
-                if (self.phase == "stepping" and var.causality == "parameter"
-                        and var.resolved_variability == "fixed"):
-                    raise CallRefused(f"{var.name} is a fixed parameter: set it before initialization ends")
+            # a call in the wrong phase is refused but changes nothing, so it does not block stepping
+            if self.phase == "terminated":
+                self.refuse(f"set {var.name}: refused after terminate")
+                return
+            if self.phase == "stepping" and var.causality == "parameter" and var.resolved_variability == "fixed":
+                self.refuse(f"set {var.name}: a fixed parameter cannot change after initialization; "
+                            f"kept at {self.core.values[var.name]!r}")
+                return
+            try:
                 self.core.set_value(var.name, _coerce(var, value))
-            self._guard(f"set {var.name}", apply)
+            except Exception as exc:
+                self.refused[var.name] = f"{exc} (value refused, {var.name} kept at {self.core.values[var.name]!r})"
+                self.refuse(f"set {var.name}: {self.refused[var.name]}")
+                return
+            self.refused.pop(var.name, None)
         return set_value
+
+    def _safe_access(self, original: Callable, kind: str) -> Callable:
+        """Wrap pythonfmu's get_*/set_* so that unknown or mistyped references are refused, not raised."""
+        fallback = _FALLBACK[kind]
+
+        def access(vrs, *values):
+            try:
+                return original(vrs, *values)
+            except Exception as exc:
+                self.refuse(f"{original.__name__} on value references {list(vrs)}: {exc!r}")
+                return None if values else [fallback] * len(vrs)
+        return access
 
     # -- FMI calls ---------------------------------------------------------------
     def setup_experiment(self, start_time: float) -> None:
@@ -102,25 +143,35 @@ class Binding:
 
     def enter_initialization_mode(self) -> None:
         """Build the model from the parameters set so far (outputs are then available)."""
-        def enter() -> None:
-            if self.phase != "instantiated":
-                raise CallRefused(f"enterInitializationMode in phase {self.phase}")
-            self.core.setup()
-            self.phase = "initialization"
-        self._guard("enterInitializationMode", enter)
+        if self.phase != "instantiated":
+            self.refuse(f"enterInitializationMode in phase {self.phase}: ignored")
+            return
+        self.phase = "initialization"
+        self._initialize("enterInitializationMode")
 
     def exit_initialization_mode(self) -> None:
         """Finish the model with the final parameters (controller design happens here)."""
-        def leave() -> None:
-            if self.phase != "initialization":
-                raise CallRefused(f"exitInitializationMode in phase {self.phase}")
+        if self.phase != "initialization":
+            self.refuse(f"exitInitializationMode in phase {self.phase}: ignored")
+            return
+        self.phase = "stepping"
+        self._initialize("exitInitializationMode")
+
+    def _initialize(self, what: str) -> None:
+        try:
             self.core.setup()
-            self.phase = "stepping"
-        self._guard("exitInitializationMode", leave)
+            self.failure = None
+        except Exception as exc:
+            self.failure = f"{what} failed: {exc}"
+            self.refuse(self.failure)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         """Advance the core; on any refusal log it and report Discard."""
         try:
+            if self.failure:
+                raise CallRefused(self.failure)
+            if self.refused:
+                raise CallRefused("refused values not corrected: " + "; ".join(self.refused.values()))
             if self.phase != "stepping":
                 raise CallRefused(f"doStep in phase {self.phase} (initialization not finished)")
             if not (step_size > 0.0 and math.isfinite(step_size)):
@@ -151,6 +202,7 @@ class Binding:
             self.core.set_state(state["core"])
             self.phase = state["phase"]
             self.time = float(state["time"])
+            self.refused.clear()
         self._guard("setFMUstate", restore)
 
 
@@ -165,6 +217,6 @@ def attach(slave: Any, core: Any) -> Binding:
     slave.enter_initialization_mode = binding.enter_initialization_mode
     slave.exit_initialization_mode = binding.exit_initialization_mode
     slave.terminate = binding.terminate
-    slave._get_fmu_state = binding.get_state
+    slave._get_fmu_state = lambda: binding._guard("getFMUstate", binding.get_state, fallback={})
     slave._set_fmu_state = binding.set_state
     return binding

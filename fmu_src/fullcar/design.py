@@ -202,6 +202,16 @@ def design_lqg(p: VehicleParams, s: LqgSettings) -> LqgDesign:
     >>> d.K.shape
     (4, 18)
     """
+    try:
+        with np.errstate(all="ignore"):  # overflow is detected and reported below, not warned
+            return _design(p, s)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        if isinstance(exc, DesignError):
+            raise
+        raise DesignError(f"design not computable: {type(exc).__name__}: {exc}") from None
+
+
+def _design(p: VehicleParams, s: LqgSettings) -> LqgDesign:
     am = augmented_model(p, s)
     T = s.sample_period
     W = np.block([[am.Cz.T @ am.Qz @ am.Cz, am.Cz.T @ am.Qz @ am.Dz],
