@@ -270,3 +270,19 @@ def test_invalid_class_and_time_are_rejected():
         road.elevations(math.nan)
     with pytest.raises(ValueError, match="finite"):
         road.elevations_at(np.array([0.0, math.inf]))
+
+
+def test_sine_sweep_instantaneous_frequency_and_rear_delay():
+    """Closed form: phase 2 pi (f0 tau + r tau^2 / 2) at tau = t for the front wheels; the rear
+    wheels see the same track wheelbase/speed later; scalar and vector paths agree."""
+    s = RoadSettings(profile="sine", sine_amplitude=0.01, sine_frequency=0.5, sine_sweep_rate=0.975,
+                     speed=20.0, wheelbase=2.8)
+    road = RoadProfile(s)
+    t = np.linspace(0.2, 19.0, 777)
+    z = road.elevations_at(t)
+    expected = 0.01 * np.sin(2 * np.pi * (0.5 * t + 0.975 * t**2 / 2))
+    np.testing.assert_allclose(z[:, 0], expected, atol=1e-12)
+    delay = 2.8 / 20.0
+    np.testing.assert_allclose(road.elevations_at(t + delay)[:, 2], z[:, 0], atol=1e-12)
+    for ti, zi in zip(t[::50], z[::50]):
+        np.testing.assert_allclose(road.elevations(float(ti)), zi, atol=1e-15)

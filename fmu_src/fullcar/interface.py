@@ -164,6 +164,7 @@ _ROAD_META: dict[str, tuple[Optional[str], str]] = {
     "sine_amplitude": ("m", "sine amplitude"),
     "sine_frequency": ("Hz", "sine temporal frequency at the given speed"),
     "sine_phase_right": ("rad", "phase of the right track's sine relative to the left"),
+    "sine_sweep_rate": ("Hz/s", "linear frequency sweep of the sine (0: pure sine)"),
     "road_length": ("m", "length of a stochastic track (it repeats periodically)"),
     "spatial_step": ("m", "grid step of the stochastic tracks"),
 }

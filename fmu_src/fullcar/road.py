@@ -131,6 +131,11 @@ class RoadSettings:
         [Hz] temporal frequency of ``sine`` at ``speed``, >= 0 (wavelength ``speed / frequency``).
     sine_phase_right : float
         [rad] phase of the right track's sine relative to the left one.
+    sine_sweep_rate : float
+        [Hz/s] linear frequency sweep of ``sine``: at the point the front axle passes at time
+        ``tau = x / speed >= 0`` the frequency is ``sine_frequency + sine_sweep_rate * tau``
+        (phase ``2 pi (f0 tau + rate tau^2 / 2)``); behind the start it is ``sine_frequency``.
+        0 (the default) is a pure sine.
     road_length : float
         [m] length of a stochastic track, a whole multiple of ``spatial_step``. The FFT
         synthesis is periodic, so the road repeats with this period: beyond its end, and
@@ -162,6 +167,7 @@ class RoadSettings:
     sine_amplitude: float = 0.01
     sine_frequency: float = 1.0
     sine_phase_right: float = 0.0
+    sine_sweep_rate: float = 0.0
     road_length: float = 2000.0
     spatial_step: float = 0.01
 
@@ -192,6 +198,7 @@ class RoadSettings:
             ("sine_amplitude", 0.0, True, "m"),
             ("sine_frequency", 0.0, True, "Hz"),
             ("sine_phase_right", -math.inf, True, "rad"),
+            ("sine_sweep_rate", 0.0, True, "Hz/s"),
             ("road_length", 0.0, False, "m"),
             ("spatial_step", 0.0, False, "m"),
         )
@@ -422,11 +429,20 @@ class RoadProfile:
         )
         return z[:, [0, 0, 1, 1]] * np.array([self._left_gain, self._right_gain] * 2)
 
+    def _sine_phase(self, x: float) -> float:
+        # the sweep term needs the distance as time along the track, and only ahead of the start
+        tau = max(x, 0.0) / self._speed
+        return self._wavenumber * x + math.pi * self.settings.sine_sweep_rate * tau * tau
+
     def _sine_scalar(self, xf: float, xr: float) -> tuple[float, ...]:
-        a, k, phi = self.settings.sine_amplitude, self._wavenumber, self.settings.sine_phase_right
-        return (a * math.sin(k * xf), a * math.sin(k * xf + phi), a * math.sin(k * xr), a * math.sin(k * xr + phi))
+        a, phi = self.settings.sine_amplitude, self.settings.sine_phase_right
+        pf, pr = self._sine_phase(xf), self._sine_phase(xr)
+        return (a * math.sin(pf), a * math.sin(pf + phi), a * math.sin(pr), a * math.sin(pr + phi))
 
     def _sine_vector(self, xf: np.ndarray, xr: np.ndarray) -> np.ndarray:
         a, k, phi = self.settings.sine_amplitude, self._wavenumber, self.settings.sine_phase_right
-        phase = np.stack([k * xf, k * xf + phi, k * xr, k * xr + phi], axis=1)
+        rate = math.pi * self.settings.sine_sweep_rate / self._speed**2
+        pf = k * xf + rate * np.maximum(xf, 0.0) ** 2
+        pr = k * xr + rate * np.maximum(xr, 0.0) ** 2
+        phase = np.stack([pf, pf + phi, pr, pr + phi], axis=1)
         return a * np.sin(phase)
