@@ -12,6 +12,7 @@ from .design import SENSOR_NAMES, LqgSettings
 from .linear import FORCE_INPUTS, OUTPUT_NAMES, ROAD_INPUTS
 from .model import N_CORNER
 from .params import PARAMETER_TABLE
+from .plant import PlantSettings
 from .road import RoadSettings
 
 ALL_INPUTS = "*"  # marker: the output depends on every input
@@ -106,7 +107,7 @@ def plant_vars() -> list[Var]:
     params = vehicle_parameter_vars() + [
         Var("linear", "parameter", type="Boolean", start=False,
             description="run the model linearized about equilibrium"),
-        Var("max_substep", "parameter", start=1e-3, unit="s", min=1e-6,
+        Var("max_substep", "parameter", start=PlantSettings().max_substep, unit="s", min=1e-6,
             description="longest internal Runge-Kutta substep of the nonlinear plant"),
     ]
     return inputs + _plant_outputs() + params
