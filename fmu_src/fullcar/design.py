@@ -23,7 +23,7 @@ from dataclasses import dataclass, fields
 
 import control
 import numpy as np
-from scipy.linalg import expm
+from scipy.linalg import expm, solve_discrete_lyapunov
 
 from .linear import linearize
 from .model import N_CORNER, N_DOF, N_STATE
@@ -117,6 +117,36 @@ def augmented_model(p: VehicleParams, s: LqgSettings) -> AugmentedModel:
     return AugmentedModel(A=A, B=B, G=G, C=C, D=D, Cz=Cz, Dz=Dz, Qz=Qz)
 
 
+def _van_loan(F: np.ndarray, W: np.ndarray, tau: float) -> np.ndarray:
+    """integral over [0, tau] of e^{F't} W e^{Ft} dt by one block exponential (short tau only)."""
+    n = F.shape[0]
+    big = np.zeros((2 * n, 2 * n))
+    big[:n, :n] = -F.T
+    big[:n, n:] = W
+    big[n:, n:] = F
+    e = expm(big * tau)
+    return e[n:, n:].T @ e[:n, n:]
+
+
+def gramian_integral(F: np.ndarray, W: np.ndarray, T: float) -> np.ndarray:
+    """integral over [0, T] of e^{F't} W e^{Ft} dt, accurate for any T.
+
+    The block exponential of Van Loan (1978) holds a block growing like e^{-F T}, which
+    swamps the result in rounding error once the fastest decaying mode has decayed; so it is
+    evaluated on T / 2^k with ||F|| T / 2^k <= 1/2 and doubled back up with
+    G(2 tau) = G(tau) + e^{F' tau} G(tau) e^{F tau}.
+    """
+    norm = float(np.linalg.norm(F, 1))
+    k = max(0, math.ceil(math.log2(max(norm * T / 0.5, 1.0))))
+    tau = T / 2**k
+    g = _van_loan(F, W, tau)
+    e = expm(F * tau)
+    for _ in range(k):
+        g = g + e.T @ g @ e
+        e = e @ e
+    return 0.5 * (g + g.T)
+
+
 def zoh_cost(A: np.ndarray, B: np.ndarray, W: np.ndarray, T: float):
     """Exact discretization of x' = Ax + Bu (u held) and of the cost integral of [x;u]' W [x;u].
 
@@ -126,27 +156,14 @@ def zoh_cost(A: np.ndarray, B: np.ndarray, W: np.ndarray, T: float):
     n, m = B.shape
     abar = np.zeros((n + m, n + m))
     abar[:n, :n], abar[:n, n:] = A, B
-    big = np.zeros((2 * (n + m), 2 * (n + m)))
-    big[: n + m, : n + m] = -abar.T
-    big[: n + m, n + m:] = W
-    big[n + m:, n + m:] = abar
-    e = expm(big * T)
-    f22 = e[n + m:, n + m:]
-    wd = f22.T @ e[: n + m, n + m:]
-    wd = 0.5 * (wd + wd.T)
-    return f22[:n, :n], f22[:n, n:], wd[:n, :n], wd[n:, n:], wd[:n, n:]
+    e = expm(abar * T)
+    wd = gramian_integral(abar, W, T)
+    return e[:n, :n], e[:n, n:], wd[:n, :n], wd[n:, n:], wd[:n, n:]
 
 
 def zoh_noise(A: np.ndarray, GWG: np.ndarray, T: float) -> np.ndarray:
     """Covariance over one period of the state driven by white noise of intensity GWG (Van Loan)."""
-    n = A.shape[0]
-    big = np.zeros((2 * n, 2 * n))
-    big[:n, :n] = -A
-    big[:n, n:] = GWG
-    big[n:, n:] = A.T
-    e = expm(big * T)
-    q = e[n:, n:].T @ e[:n, n:]
-    return 0.5 * (q + q.T)
+    return gramian_integral(A.T, GWG, T)
 
 
 @dataclass(frozen=True)
@@ -177,14 +194,29 @@ class LqgDesign:
         return (np.eye(N_AUG) - self.M @ self.model.C) @ self.P
 
 
-def observability_rank(A: np.ndarray, C: np.ndarray) -> int:
-    """Numerical rank of the observability matrix, scaled per block to avoid overflow."""
+def observability_rank(A: np.ndarray, C: np.ndarray, rtol: float = 1e-9) -> int:
+    """Dimension of the observable subspace by the PBH test, n minus the unobservable modes.
+
+    A mode with eigenvalue lam is unobservable where [lam I - A; C] loses rank; the rank
+    drop is counted from its singular values (relative tolerance ``rtol``). Unlike the
+    stacked observability matrix, this stays well conditioned for fast sampling.
+    """
     n = A.shape[0]
-    blocks, row = [], C
-    for _ in range(n):
-        blocks.append(row / max(np.linalg.norm(row), 1e-300))
-        row = row @ A
-    return int(np.linalg.matrix_rank(np.vstack(blocks), tol=1e-9))
+    scale = max(float(np.linalg.norm(A, 2)), float(np.linalg.norm(C, 2)), 1e-300)
+    lost = 0
+    for lam in _distinct(np.linalg.eigvals(A)):
+        pencil = np.vstack((lam * np.eye(n) - A, C.astype(complex)))
+        sv = np.linalg.svd(pencil, compute_uv=False)
+        lost += int(np.sum(sv < rtol * scale))
+    return n - lost
+
+
+def _distinct(values: np.ndarray, tol: float = 1e-9) -> list[complex]:
+    out: list[complex] = []
+    for v in values:
+        if all(abs(v - w) > tol * max(1.0, abs(w)) for w in out):
+            out.append(complex(v))
+    return out
 
 
 def design_lqg(p: VehicleParams, s: LqgSettings) -> LqgDesign:
@@ -227,15 +259,22 @@ def _design(p: VehicleParams, s: LqgSettings) -> LqgDesign:
     rank = observability_rank(Phi, am.C)
     if rank < N_AUG:
         raise DesignError(
-            f"design model not observable from sensors {', '.join(SENSOR_NAMES)}: rank {rank} of {N_AUG}")
+            f"design model not observable from sensors {', '.join(SENSOR_NAMES)} "
+            f"at sample_period = {T} s: rank {rank} of {N_AUG}")
     sigma = [s.noise_zr] * N_CORNER + [s.noise_acc, s.noise_rate, s.noise_rate]
     Vd = np.diag(np.square(sigma))
     try:
-        K, S, _ = control.dlqr(Phi, Gamma, Qd, Rd, Nd)
+        K, _, _ = control.dlqr(Phi, Gamma, Qd, Rd, Nd)
         _, P, _ = control.dlqe(Phi, np.eye(N_AUG), am.C, Wd + 1e-18 * np.eye(N_AUG), Vd)
     except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
         raise DesignError(f"Riccati equation has no stabilizing solution: {exc}") from None
-    K, S, P = np.asarray(K), np.asarray(S), np.asarray(P)
+    K, P = np.asarray(K), np.asarray(P)
+    # scipy's DARE solver is inaccurate in the uncontrollable road block near the unit
+    # circle; the cost of the gain from a Lyapunov equation is exact, and one policy
+    # improvement step (Hewer) polishes K against it
+    S = _gain_cost(Phi, Gamma, Qd, Rd, Nd, K)
+    K = np.linalg.solve(Rd + Gamma.T @ S @ Gamma, Gamma.T @ S @ Phi + Nd.T)
+    S = _gain_cost(Phi, Gamma, Qd, Rd, Nd, K)
     if not (np.all(np.isfinite(K)) and np.all(np.isfinite(P))):
         raise DesignError("Riccati solution is not finite")
     M = P @ am.C.T @ np.linalg.inv(am.C @ P @ am.C.T + Vd)
@@ -245,6 +284,14 @@ def _design(p: VehicleParams, s: LqgSettings) -> LqgDesign:
     if not radius < 1.0:
         raise DesignError(f"closed loop not stable: spectral radius {radius:.6f} >= 1")
     return design
+
+
+def _gain_cost(Phi, Gamma, Q, R, N, K) -> np.ndarray:
+    """S with x'Sx the cost-to-go of u = -Kx: a discrete Lyapunov equation."""
+    acl = Phi - Gamma @ K
+    q = Q - N @ K - K.T @ N.T + K.T @ R @ K
+    S = solve_discrete_lyapunov(acl.T, 0.5 * (q + q.T))
+    return 0.5 * (S + S.T)
 
 
 def closed_loop_matrix(d: LqgDesign) -> np.ndarray:
