@@ -18,7 +18,7 @@ STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 class OpenFmu:
     """An instantiated FMU, its variables by name and its captured log lines."""
 
-    fmu: FMU2Slave
+    fmu: FMU2Slave | None
     md: object
     vr: dict[str, int]
     log: list[str] = field(default_factory=list)
@@ -52,11 +52,16 @@ class OpenFmu:
         self.fmu.exitInitializationMode()
 
     def close(self) -> None:
-        for call in (self.fmu.terminate, self.fmu.freeInstance):
-            try:
-                call()
-            except Exception:
-                pass
+        """Terminate and free once; the library stays loaded (unloading a pythonfmu library
+        corrupts the heap at exit: docs/reliability.md)."""
+        if self.fmu is None:
+            return
+        fmu, self.fmu = self.fmu, None
+        try:
+            fmu.terminate()
+        except Exception:
+            pass
+        fmu.fmi2FreeInstance(fmu.component)
 
 
 def open_fmu(path: Path, instance: str = "instance", unzipdir: str | None = None) -> OpenFmu:
