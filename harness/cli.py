@@ -5,6 +5,9 @@
     fullcar run SCENARIO [--controller passive|lqg] [--set key=value ...]
     fullcar compare SCENARIO [--controllers passive,lqg] [--set key=value ...]
     fullcar export-ssp [--system active|passive] [--scenario NAME] [-o FILE]
+    fullcar sweep SWEEP [--workers N | --scheduler tcp://host:port] [--out CSV] [--resume]
+    fullcar verify [--quick]             regenerate docs/verification.md
+    fullcar bench [--quick]              regenerate docs/performance.md
 
 Errors are one line on stderr (``--debug`` adds the traceback) and a non-zero exit code.
 """
@@ -91,6 +94,31 @@ def cmd_export_ssp(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from .run import RUNS_DIR
+    from .sweep import load_sweep, run_sweep
+
+    sweep = load_sweep(args.sweep)
+    out = args.out or RUNS_DIR.parent / "sweeps" / f"{sweep.name}.csv"
+    report = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
+                       progress=True)
+    print(report)
+    return 0 if report.failed == 0 else 3
+
+
+def cmd_verify(args) -> int:
+    from .verify import write_document
+
+    print(write_document(quick=args.quick, only=args.only.split(",") if args.only else None))
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from benchmarks.suite import main as bench_main
+
+    return bench_main(["--quick"] if args.quick else [])
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``fullcar``."""
     p = argparse.ArgumentParser(prog="fullcar", description="Full-vehicle suspension co-simulation.")
@@ -115,6 +143,20 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--scenario", help="bind this scenario's parameters into the system")
     e.add_argument("-o", "--output", help="output file (default artifacts/<system>.ssp)")
     e.set_defaults(func=cmd_export_ssp)
+    w = sub.add_parser("sweep", help="run a sweep of scenarios on Dask (results CSV, resumable)")
+    w.add_argument("sweep", help="shipped sweep name (harness/sweeps/) or path to a .toml file")
+    w.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
+    w.add_argument("--workers", type=int, default=2, help="worker processes of the local cluster (default 2)")
+    w.add_argument("--out", type=Path, help="results CSV (default artifacts/sweeps/<name>.csv)")
+    w.add_argument("--resume", action="store_true", help="continue an interrupted sweep, skipping finished points")
+    w.set_defaults(func=cmd_sweep)
+    v = sub.add_parser("verify", help="run the verification checks and write docs/verification.md")
+    v.add_argument("--quick", action="store_true", help="fewer points, shorter runs")
+    v.add_argument("--only", help="comma-separated sections (monolithic, peers, linear_theory, kalman, paper, c_host)")
+    v.set_defaults(func=cmd_verify)
+    b = sub.add_parser("bench", help="run the benchmark suite and write docs/performance.md")
+    b.add_argument("--quick", action="store_true", help="short runs (a smoke test, not a measurement)")
+    b.set_defaults(func=cmd_bench)
     return p
 
 
