@@ -353,7 +353,8 @@ def figure_tradeoff(points: Mapping[str, tuple[float, float]],
     ax = fig.add_subplot()
     if family:
         fx, fy = np.asarray(family, dtype=float).reshape(-1, 2).T
-        ax.plot(fx, fy, color="0.5", linestyle="-", marker=".", linewidth=1.0, label=family_label)
+        # markers only: a weight grid has no natural order to join its points in
+        ax.plot(fx, fy, color="0.5", linestyle="none", marker="o", markersize=4, label=family_label)
     markers = "osD^v<>ph*"
     for k, label in enumerate(labels):
         x, y = (float(v) for v in points[label])
@@ -384,7 +385,7 @@ def plot_tradeoff(points: Mapping[str, tuple[float, float]], folder: str | os.Pa
     folder : path
         Output folder.
     family : sequence of (float, float), optional
-        Points of a design family (e.g. LQR weight sweep), drawn as a line in the given order.
+        Points of a design family (e.g. LQR weight sweep), drawn as grey markers.
 
     Returns
     -------
