@@ -22,7 +22,7 @@ from .observers import ProgressObserver, Recorder
 from .results import RunFolder, series_of, write_results
 from .scenario import CONTROLLERS, Scenario, resolve_controller
 from .ssp import FMU_DIR, shipped_system
-from .system import System
+from .system import Connection, System
 
 _log = logging.getLogger("harness.run")
 RUNS_DIR = FMU_DIR.parent / "runs"
@@ -50,14 +50,36 @@ def ensure_fmus(quiet: bool = True) -> list[Path]:
 
 
 def system_for(scenario: Scenario, controller: str) -> System:
-    """The shipped system with ``controller``'s FMU and the scenario's parameters."""
+    """The shipped system with ``controller``'s FMU and the scenario's parameters.
+
+    A controller reads plant outputs through inputs of the same names; the connections to
+    it are made for every such input its FMU declares, so controllers with other sensor sets
+    (a full-state LQR, skyhook) swap in without another system file.
+    """
     label = resolve_controller(controller)
     system = copy.deepcopy(shipped_system("active"))
     system.name = f"{scenario.name}-{label}"
-    system.component("controller").fmu = FMU_DIR / CONTROLLERS[label]
+    fmu = FMU_DIR / CONTROLLERS[label]
+    system.component("controller").fmu = fmu
+    system.connections = [c for c in system.connections if c.target != "controller"]
+    plant_outputs = _variables(system.component("plant").fmu, "output")
+    for name in _variables(fmu, "input"):
+        if name in plant_outputs:
+            system.connections.append(Connection("plant", name, "controller", name))
     for name, values in scenario.component_parameters().items():
         system.component(name).parameters.update(values)
     return system
+
+
+def _variables(fmu: Path, causality: str) -> list[str]:
+    """Names of the FMU's variables of one causality (missing file: none; the master reports it)."""
+    from .master import load_model_description
+
+    try:
+        md = load_model_description(fmu)
+    except Exception:  # noqa: BLE001 - validation of the system says what is wrong with the file
+        return []
+    return [v.name for v in md.modelVariables if v.causality == causality]
 
 
 def recorder_for(scenario: Scenario) -> Recorder:
