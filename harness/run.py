@@ -16,6 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .errors import SystemStructureError
 from .master import Master, RunSummary
 from .metrics import ride_metrics
 from .observers import ProgressObserver, Recorder
@@ -103,8 +104,11 @@ def run_controller(scenario: Scenario, controller: str, progress: bool = False,
     observers: list = [recorder]
     if progress:
         observers.append(ProgressObserver(description=f"{scenario.name} [{label}]"))
-    master = Master(system_for(scenario, label), scenario.run_settings(), events=scenario.events,
-                    observers=observers)
+    try:
+        master = Master(system_for(scenario, label), scenario.run_settings(), events=scenario.events,
+                        observers=observers)
+    except SystemStructureError as exc:
+        raise SystemStructureError(f"{scenario.source}: {exc}") from None
     master.run()
     data = recorder.result()
     return RunOutcome(label, data, metrics_of(scenario, data), master.summary)
@@ -112,7 +116,9 @@ def run_controller(scenario: Scenario, controller: str, progress: bool = False,
 
 def metrics_of(scenario: Scenario, data: np.ndarray) -> dict[str, float]:
     """Ride metrics of one recording, plus the actuator saturation count."""
-    series = series_of(data, ("plant", "controller"))
+    # the controller's inputs carry plant output names; only its forces matter here
+    series = series_of(data[[n for n in data.dtype.names if n == "time" or n.startswith("plant.")
+                             or n.startswith("controller.u")]], ("plant", "controller"))
     loads = scenario.vehicle_params().static_wheel_loads()
     metrics = ride_metrics(data["time"], series, loads, settle_time=scenario.settle_time)
     if "controller.saturated_samples" in data.dtype.names:

@@ -13,7 +13,8 @@ A scenario file (``harness/scenarios/<name>.toml``)::
 
     [road]        # RoadInput parameters (speed also sets the controller's design speed)
     [vehicle]     # vehicle parameters: reach the plant AND the controller's design model
-    [plant]       # other VehiclePlant parameters (e.g. linear = true)
+    [plant]       # other VehiclePlant parameters (e.g. linear = true); a vehicle parameter
+                  # here changes the plant only (e.g. a loaded car against the design)
     [controller]  # controller parameters (q1..q4, sample_period, u_max, ...)
     [controller.vehicle]   # deliberate mismatch: the design model's vehicle differs
     [[events]]    # time, component, variable, value
@@ -84,8 +85,10 @@ class Scenario:
                            algorithm=self.algorithm, output_interval=self.output_interval)
 
     def vehicle_params(self) -> VehicleParams:
-        """The plant's vehicle (paper defaults overlaid with ``[vehicle]``)."""
-        return VehicleParams.from_mapping(self.vehicle)
+        """The vehicle the plant runs with: paper defaults, then ``[vehicle]``, then vehicle
+        parameters written in ``[plant]`` (a plant that differs from the controller's design)."""
+        own = {k: v for k, v in self.plant.items() if k in PARAMETER_NAMES}
+        return VehicleParams.from_mapping({**self.vehicle, **own})
 
     def component_parameters(self) -> dict[str, dict[str, Any]]:
         """Parameter start values per component, with the shared values propagated.
@@ -117,7 +120,9 @@ class Scenario:
                 if not isinstance(target, dict):
                     raise ScenarioError(f"--set {item!r}: {part} is not a section")
             target[parts[-1]] = _parse_value(raw.strip())
-        return from_data(data, self.name, f"{self.source} with --set", self.text)
+        note = "\n".join(f"# --set {item}" for item in assignments)
+        text = f"{self.text.rstrip()}\n\n# overrides applied on top of the file above:\n{note}\n"
+        return from_data(data, self.name, f"{self.source} with --set", text)
 
 
 def _parse_value(raw: str) -> Any:
@@ -153,7 +158,7 @@ def _number(data: dict, key: str, source: str, default: Any = None) -> Any:
 def _section(data: dict, key: str, source: str) -> dict[str, Any]:
     value = data.get(key, {})
     if not isinstance(value, dict):
-        raise ScenarioError(f"{source}: [{key}] must be a table")
+        raise ScenarioError(f"{source}: [{key}] must be a table, got {value!r}")
     return dict(value)
 
 
@@ -166,24 +171,27 @@ def from_data(data: dict[str, Any], name: str, source: str = "<data>", text: str
     if "stop_time" not in data:
         raise ScenarioError(f"{source}: stop_time is required")
     controller = _section(data, "controller", source)
-    design_vehicle = controller.pop("vehicle", {})
+    design_vehicle = _section(controller, "vehicle", f"{source}: [controller]")
+    controller.pop("vehicle", None)
     vehicle = _section(data, "vehicle", source)
     for key, values in (("vehicle", vehicle), ("controller.vehicle", design_vehicle)):
         bad = sorted(set(values) - set(PARAMETER_NAMES))
         if bad:
             raise ScenarioError(f"{source}: [{key}] unknown vehicle parameter(s) {', '.join(bad)}")
     controllers = data.get("controllers", ["passive", "lqg"])
-    if isinstance(controllers, str) or not all(isinstance(c, str) for c in controllers):
-        raise ScenarioError(f"{source}: controllers must be a list of names")
+    if not _list_of(controllers, str) or not controllers:
+        raise ScenarioError(f"{source}: controllers must be a non-empty list of names, got {controllers!r}")
     controllers = tuple(resolve_controller(c, source) for c in controllers)
     events = []
+    if not isinstance(data.get("events", []), list):
+        raise ScenarioError(f"{source}: events must be a list of tables ([[events]])")
     for i, ev in enumerate(data.get("events", [])):
         if not isinstance(ev, dict) or set(ev) != _EVENT_KEYS:
             raise ScenarioError(f"{source}: events[{i}] needs exactly the keys {sorted(_EVENT_KEYS)}")
         events.append(Event(time=_number(ev, "time", f"{source}: events[{i}]"), component=str(ev["component"]),
                             variable=str(ev["variable"]), value=ev["value"]))
     record = data.get("record", list(DEFAULT_RECORD))
-    if isinstance(record, str) or not all(isinstance(r, str) and "." in r for r in record):
+    if not _list_of(record, str) or not all("." in r for r in record):
         raise ScenarioError(f"{source}: record must be a list of 'component.variable' names")
     scenario = Scenario(
         name=name, description=str(data.get("description", "")), controllers=controllers,
@@ -201,6 +209,10 @@ def from_data(data: dict[str, Any], name: str, source: str = "<data>", text: str
     if not 0.0 <= scenario.settle_time < scenario.stop_time - scenario.start_time:
         raise ScenarioError(f"{source}: settle_time = {scenario.settle_time} must be in [0, run length)")
     return scenario
+
+
+def _list_of(value: Any, kind: type) -> bool:
+    return isinstance(value, list) and all(isinstance(v, kind) for v in value)
 
 
 def resolve_controller(label: str, source: str = "<cli>") -> str:
