@@ -1,0 +1,204 @@
+"""Our master against peer masters on the same FMUs and SSP file (harness.verify.peers).
+
+Sources of truth: OSP libcosim (libcosimpy), an fmu-manipulation-toolbox FMU container run by
+FMPy's simulate_fmu, and FMPy's simulate_ssp. Each peer runs in a subprocess. The runs are
+0.5 s of an ISO 8608 class C road (its elevation at t = 0 is not zero) with the LQG controller.
+"""
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+from harness.verify import peers
+from harness.verify.peers import EXACT_STEP, RECORDED, compare, libcosim_time_grid
+
+STOP = 0.5
+
+needs_libcosim = pytest.mark.skipif(importlib.util.find_spec("libcosimpy") is None,
+                                    reason="libcosimpy not installed")
+needs_toolbox = pytest.mark.skipif(importlib.util.find_spec("fmu_manipulation_toolbox") is None,
+                                   reason="fmu-manipulation-toolbox not installed")
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory, fmus):
+    return tmp_path_factory.mktemp("peers")
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(work):
+    return peers.snapshot_fmus(work / "fmus")
+
+
+@pytest.fixture(scope="module")
+def case(fmu_dir):
+    """(scenario, system) at h = 1 ms."""
+    scenario = peers.peer_scenario("iso8608", stop_time=STOP, step=1e-3)
+    return scenario, peers.peer_system(scenario, fmu_dir)
+
+
+@pytest.fixture(scope="module")
+def exact_case(fmu_dir):
+    """(scenario, system) at h = 2**-9 s: whole nanoseconds and exact in binary."""
+    scenario = peers.peer_scenario("iso8608", stop_time=STOP, step=EXACT_STEP)
+    system = peers.peer_system(scenario, fmu_dir)
+    system.name += "-exact"
+    return scenario, system
+
+
+@pytest.fixture(scope="module")
+def ours_jacobi(case):
+    return peers.run_ours(*reversed(case), algorithm="jacobi").data
+
+
+@pytest.fixture(scope="module")
+def ours_gauss_seidel(case):
+    return peers.run_ours(*reversed(case), algorithm="gauss-seidel").data
+
+
+@pytest.fixture(scope="module")
+def ours_exact(exact_case):
+    return peers.run_ours(*reversed(exact_case), algorithm="jacobi").data
+
+
+# --------------------------------------------------------------------------------------
+# The comparison itself
+# --------------------------------------------------------------------------------------
+
+
+def test_compare_aligns_with_a_shift():
+    """Source of truth: hand-made arrays (peer row i is our row i + 1, one value off by 0.5)."""
+    dtype = [("time", float), ("x", float)]
+    ours = np.array([(0.0, 0.0), (1.0, 2.0), (2.0, 4.0), (3.0, 6.0)], dtype=dtype)
+    peer = np.array([(0.0, 2.0), (1.0, 4.5), (2.0, 6.0)], dtype=dtype)
+    c = compare(ours, peer, shift=1)
+    assert c.rows == 3 and c.time_offset == 1.0
+    v = c.variable("x")
+    assert v.max_abs == 0.5 and v.max_rel == 0.5 / 6.0 and v.first_row == 2
+    assert not c.identical and compare(ours, ours).identical
+    assert peers.max_abs_difference(ours, peer, 1) == {"x": 0.5}
+
+
+def test_libcosim_time_grid_is_integer_nanoseconds():
+    """Source of truth: libcosim's cosim/time.hpp (t = ns / 1e9, step = t_(k+1) - t_k) and
+    IEEE 754: on a 2**-9 s grid every value is exact, on a 1 ms grid some are not."""
+    exact = libcosim_time_grid(1_953_125, 1000)
+    assert (exact["points"], exact["steps"], exact["max_point_error"], exact["max_step_error"]) == (0, 0, 0.0, 0.0)
+    grid = libcosim_time_grid(1_000_000, 500)
+    assert 0 < grid["points"] < 501 and 0 < grid["steps"] <= 500
+    assert 0 < grid["max_point_error"] <= np.spacing(0.5) and 0 < grid["max_step_error"] <= np.spacing(0.5)
+
+
+# --------------------------------------------------------------------------------------
+# libcosim
+# --------------------------------------------------------------------------------------
+
+
+@needs_libcosim
+def test_libcosim_agrees_with_our_jacobi_sample_by_sample(case, ours_jacobi, ours_gauss_seidel, work):
+    """Peer tool: libcosim's fixed-step algorithm on our exported .ssp (which also carries the
+    parameters). Its sample of step k is the value after the step to t_k = k*h, as our row k;
+    step 0 holds the values after initialization, which libcosim exchanges as we do. The
+    residual (< 1e-12 of each variable's range) is libcosim's time in integer nanoseconds
+    (see the exact-grid test). Against our Gauss-Seidel it differs at the percent level."""
+    scenario, system = case
+    run = peers.run_libcosim(system, scenario, work / "libcosim")
+    data = run.data
+    n = scenario.run_settings().n_steps
+    assert len(data) == len(ours_jacobi) == n + 1
+    assert np.array_equal(data["step"], np.arange(n + 1))
+    assert np.array_equal(data["time_ns"], np.arange(n + 1) * 1_000_000)
+    c = compare(ours_jacobi, data, shift=0, variables=RECORDED)
+    assert c.time_offset < 1e-15
+    assert c.max_rel < 1e-12, {v.name: v.max_rel for v in c.variables}
+    for name in ("road.z01", "plant.z1", "plant.z5", "controller.u1"):  # step 0 and the first step
+        assert data[name][:2] == pytest.approx(ours_jacobi[name][:2], rel=1e-15, abs=1e-300)
+    assert compare(ours_gauss_seidel, data, variables=RECORDED).max_rel > 1e-3
+
+
+@needs_libcosim
+def test_libcosim_is_bit_identical_on_an_exact_time_grid(exact_case, ours_exact, work):
+    """Peer tool: libcosim. With h = 2**-9 s = 1953125 ns both masters give the FMUs the same
+    times and step sizes, and every sample of every variable is equal bit for bit: nothing
+    but time rounding separates libcosim's fixed-step algorithm from our Jacobi."""
+    scenario, system = exact_case
+    data = peers.run_libcosim(system, scenario, work / "libcosim").data
+    assert np.array_equal(data["time"], ours_exact["time"])
+    c = compare(ours_exact, data, variables=RECORDED)
+    assert c.identical, c.max_abs
+    assert np.max(np.abs(ours_exact["plant.z5"])) > 1e-3  # not a trivial (zero) run
+
+
+# --------------------------------------------------------------------------------------
+# fmu-manipulation-toolbox container
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+@needs_toolbox
+def test_container_is_our_jacobi_and_gauss_seidel_bit_for_bit(case, ours_jacobi, ours_gauss_seidel, work):
+    """Peer tool: an FMU container made by fmucontainer (JSON: the three FMUs, the 15 links,
+    the parameters as start values), run by fmpy.simulate_fmu. Its default parallel mode is
+    Jacobi and its sequential mode Gauss-Seidel in the configuration order; with our master's
+    order (road, controller, plant) both equal our runs bit for bit, t = 0 included."""
+    scenario, system = case
+    folder = work / "container"
+    parallel = peers.build_container(system, folder / "parallel.fmu", scenario.step)
+    data = peers.run_container(parallel, scenario, folder).data
+    assert len(data) == len(ours_jacobi)
+    assert np.array_equal(data["time"], ours_jacobi["time"])
+    assert compare(ours_jacobi, data, variables=RECORDED).identical
+
+    order = peers.Master(system, scenario.run_settings()).order
+    assert order == ["road", "controller", "plant"]
+    sequential = peers.build_container(system, folder / "sequential.fmu", scenario.step, sequential=True, order=order)
+    data = peers.run_container(sequential, scenario, folder).data
+    assert compare(ours_gauss_seidel, data, variables=RECORDED).identical
+    assert compare(ours_jacobi, data, variables=RECORDED).max_rel > 1e-3
+
+
+# --------------------------------------------------------------------------------------
+# FMPy simulate_ssp
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_simulate_ssp_ignores_the_parameter_bindings(case, ours_jacobi, work):
+    """Peer tool: fmpy.ssp.simulation.simulate_ssp on our exported .ssp, as is. It applies no
+    ssd:ParameterBinding, so the road keeps its default profile 'zero' and nothing moves,
+    while the bound scenario moves the body by millimetres."""
+    scenario, system = case
+    ssp = peers.export_ssp(system, work / "ssp" / f"{system.name}.ssp")
+    assert peers.differing_bindings(system)["road.profile"] == ("iso8608", "zero")
+    data = peers.run_simulate_ssp(ssp, scenario, work / "ssp").data
+    assert all(np.all(data[q] == 0.0) for q in RECORDED)
+    assert np.max(np.abs(ours_jacobi["plant.z5"])) > 1e-3
+
+
+@pytest.mark.slow
+def test_simulate_ssp_differs_by_stamping_and_initialization_only(exact_case, ours_exact, work):
+    """Peer tool: simulate_ssp with the bindings passed as its parameter_set (String support
+    added to its set_value). On the exact grid (no time drift): its row i, stamped t_i, holds
+    the values at t_(i+1), and there is no t = 0 row. It does not exchange values before the
+    first step (the plant integrates z0 = 0 instead of the road's z0(0)), so the plant differs
+    from the first step on while the road does not; adding that initial exchange makes the
+    run identical to ours bit for bit."""
+    scenario, system = exact_case
+    ssp = peers.export_ssp(system, work / "ssp" / f"{system.name}.ssp")
+    bindings = peers.bindings_of(system)
+    n = scenario.run_settings().n_steps
+
+    plain = peers.run_simulate_ssp(ssp, scenario, work / "ssp", parameter_set=bindings).data
+    assert len(plain) == n and np.array_equal(plain["time"], ours_exact["time"][:-1])
+    c = compare(ours_exact, plain, shift=1, variables=RECORDED)
+    assert all(c.variable(q).max_abs == 0.0 for q in RECORDED if q.startswith("road."))
+    assert {c.variable(f"plant.z{i}").first_row for i in range(1, 8)} == {1}  # after the first step
+    assert c.variable("plant.z5").max_rel > 1e-4
+    d = np.abs(plain["plant.z5"] - ours_exact["plant.z5"][1:])
+    assert d[-1] < 0.5 * d.max()  # decays with the suspension's damping
+
+    exchanged = peers.run_simulate_ssp(ssp, scenario, work / "ssp", parameter_set=bindings,
+                                       initial_exchange=True).data
+    assert compare(ours_exact, exchanged, shift=1, variables=RECORDED).identical
