@@ -1,0 +1,628 @@
+"""A host that is not Python (verification section 6).
+
+``tests/verification/c_host/host.c`` is a minimal FMI 2.0 co-simulation importer in plain C.
+This module compiles it with the machine's gcc against the FMI headers that ship with FMPy,
+runs each of the four FMUs in it, and compares what it prints with an FMPy run of the same
+FMU (low-level API, same call sequence) in this process.
+
+pythonfmu FMUs run CPython inside the host. What a C host on Linux must do for that, as found
+here (the section's markdown shows the evidence, recomputed on every run):
+
+1. Put libpython in the global symbol scope *before* loading the FMU: the FMU's binary uses
+   ``Py_*`` symbols but has no ``DT_NEEDED`` entry for libpython, so a plain ``dlopen`` fails
+   with ``undefined symbol: _Py_NoneStruct``. Either ``LD_PRELOAD=<LIBDIR>/<INSTSONAME>``,
+   or ``dlopen(libpython, RTLD_NOW | RTLD_GLOBAL)`` in the host first (``host -P``), or link
+   the host with ``-Wl,--no-as-needed -lpython3.X`` (without ``--no-as-needed`` the linker
+   drops the unreferenced library and the error stays).
+2. Make the embedded interpreter find the right standard library and the packages:
+   pythonfmu 0.7 does not set a program name, so CPython looks up ``python3`` on ``PATH`` and
+   derives its prefix from it: a different ``python3`` first on ``PATH`` (a venv, the system
+   Python) changes ``sys.prefix`` and ``site-packages``. ``PYTHONHOME=<sys.base_prefix>`` pins
+   the standard library, ``PYTHONPATH=<site-packages>`` the packages (a venv's site-packages
+   must be given explicitly unless that venv's ``python3`` is first on ``PATH``).
+3. End the process without running the FMU library's exit-time destructors (``_exit`` after
+   flushing): pythonfmu finalizes the interpreter it started from a static destructor at
+   ``exit()``; that runs after the exit handlers registered by SciPy's extension modules and
+   crashes (SIGSEGV) in a fraction of the runs. ``dlclose`` does not help: the library stays
+   mapped, and the finalization happens at exit anyway.
+
+Public API
+----------
+``HOST_C``                              the C source
+``fmi2_include_dir()``                  FMPy's folder holding ``fmi2Functions.h``
+``libpython()``                         the shared libpython of this interpreter
+``python_env(base=None)``               environment (LD_PRELOAD, PYTHONHOME, PYTHONPATH) for the host
+``compile_host(dest, link_python=...)`` gcc, returns the executable
+``unzip(fmu, dest)``                    unzip an FMU, returns the folder
+``run_host(host, fmu, unzipped, ...)``  run one FMU in the C host, returns a :class:`HostRun`
+``run_fmpy(fmu, unzipped, ...)``        the same sequence through FMPy, returns (time, values)
+``make_section(figures_dir, quick)``    runs everything, returns the markdown
+"""
+from __future__ import annotations
+
+import os
+import shlex
+import shutil
+import site
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import time as _time
+import zipfile
+from ctypes import byref
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from harness.errors import HarnessError
+
+ROOT = Path(__file__).resolve().parents[2]
+HOST_C = ROOT / "tests" / "verification" / "c_host" / "host.c"
+
+PLANT_OUTPUTS = [f"z{i}" for i in range(1, 8)]
+ROAD_OUTPUTS = ["z01", "z02", "z03", "z04"]
+CONTROL_OUTPUTS = ["u1", "u2", "u3", "u4"]
+SENSORS = ["zr1", "zr2", "zr3", "zr4", "acc5", "v6", "v7"]
+
+
+class CHostError(HarnessError, RuntimeError):
+    """The C host could not be built or set up on this machine."""
+
+
+# ---- the environment a C host needs ---------------------------------------------------------
+
+def fmi2_include_dir() -> Path:
+    """The folder of FMPy's ``fmi2Functions.h`` (``fmpy/c-code``)."""
+    import fmpy
+
+    root = Path(fmpy.__file__).resolve().parent
+    preferred = root / "c-code" / "fmi2Functions.h"
+    hits = [preferred] if preferred.is_file() else sorted(root.rglob("fmi2Functions.h"))
+    if not hits:
+        raise CHostError(f"no fmi2Functions.h under {root}")
+    return hits[0].parent
+
+
+def libpython() -> Path:
+    """This interpreter's shared libpython (``LIBDIR/INSTSONAME``); CHostError if it has none."""
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        raise CHostError(f"{sys.executable} is built without a shared libpython "
+                         "(Py_ENABLE_SHARED=0): a C host cannot load pythonfmu FMUs with it")
+    libdir = sysconfig.get_config_var("LIBDIR")
+    for name in (sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY")):
+        if name and (Path(libdir) / name).is_file():
+            return Path(libdir) / name
+    raise CHostError(f"shared libpython not found in {libdir}")
+
+
+def site_packages() -> list[str]:
+    """The site-packages folders this interpreter imports numpy, scipy and control from
+    (a venv's included), in sys.path order."""
+    dirs = [p for p in sys.path if Path(p).name in ("site-packages", "dist-packages")]
+    dirs += site.getsitepackages()
+    if site.ENABLE_USER_SITE:
+        dirs.append(site.getusersitepackages())
+    out: list[str] = []
+    for d in dirs:
+        if d not in out and Path(d).is_dir():
+            out.append(d)
+    return out
+
+
+def python_home() -> str:
+    """PYTHONHOME for the embedded interpreter: this interpreter's base installation."""
+    if sys.base_exec_prefix != sys.base_prefix:
+        return f"{sys.base_prefix}{os.pathsep}{sys.base_exec_prefix}"
+    return sys.base_prefix
+
+
+def python_env(base: Mapping[str, str] | None = None, *, preload: bool = True) -> dict[str, str]:
+    """``base`` (default os.environ) plus what a C host needs: LD_PRELOAD, PYTHONHOME, PYTHONPATH."""
+    env = dict(os.environ if base is None else base)
+    env.pop("LD_PRELOAD", None)
+    if preload:
+        env["LD_PRELOAD"] = str(libpython())
+    env["PYTHONHOME"] = python_home()
+    env["PYTHONPATH"] = os.pathsep.join(site_packages())
+    return env
+
+
+def recipe() -> str:
+    """The shell commands that set up a C host's environment, for this machine's Python."""
+    py = shlex.quote(sys.executable)
+    return "\n".join([
+        f"PY={py}   # the Python that has numpy, scipy, control (a venv's python is fine)",
+        'export LD_PRELOAD="$($PY -c \'import sysconfig as s, os; '
+        'print(os.path.join(s.get_config_var("LIBDIR"), s.get_config_var("INSTSONAME")))\')"',
+        'export PYTHONHOME="$($PY -c \'import sys; print(sys.base_prefix)\')"',
+        'export PYTHONPATH="$($PY -c \'import sys, os; print(os.pathsep.join('
+        'p for p in sys.path if p.endswith(("site-packages", "dist-packages"))))\')"',
+    ])
+
+
+# ---- building and running the host ----------------------------------------------------------
+
+def compile_command(out: Path, link_python: str | None = None) -> list[str]:
+    """gcc command line; ``link_python``: None, ``"as-needed"`` (plain -l) or ``"no-as-needed"``."""
+    cmd = ["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", f"-I{fmi2_include_dir()}",
+           "-o", str(out), str(HOST_C), "-ldl", "-lm"]
+    if link_python:
+        lib = libpython()
+        flags = ["-Wl,--no-as-needed"] if link_python == "no-as-needed" else []
+        cmd += [f"-L{lib.parent}", f"-Wl,-rpath,{lib.parent}", *flags, f"-l:{lib.name}"]
+    return cmd
+
+
+def _gcc(cmd: list[str]) -> None:
+    if shutil.which("gcc") is None:
+        raise CHostError("gcc not found")
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0 or "warning:" in proc.stderr:
+        raise CHostError(f"{shlex.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
+
+
+def compile_host(dest: Path, name: str = "host", link_python: str | None = None) -> Path:
+    """Compile host.c into ``dest/name``; CHostError with gcc's output on failure or a warning."""
+    dest.mkdir(parents=True, exist_ok=True)
+    out = dest / name
+    _gcc(compile_command(out, link_python))
+    return out
+
+
+# A C program with no FMI in it: Python finalized from an exit handler registered before
+# SciPy is imported (what pythonfmu's static destructor amounts to), or before main returns.
+EMBED_C = r"""
+#include <Python.h>
+#include <stdlib.h>
+static void finalize(void) { Py_Finalize(); }
+int main(int argc, char **argv) {
+    if (argc != 3) return 2;
+    Py_Initialize();
+    if (argv[1][0] == 'a') atexit(finalize);
+    if (PyRun_SimpleString(argv[2]) != 0) return 3;
+    if (argv[1][0] != 'a') Py_Finalize();
+    return 0;
+}
+"""
+
+
+def compile_embed(dest: Path) -> Path:
+    """Compile :data:`EMBED_C` (argv: ``atexit|main`` and the code to run)."""
+    dest.mkdir(parents=True, exist_ok=True)
+    src, out = dest / "embed.c", dest / "embed"
+    src.write_text(EMBED_C)
+    lib = libpython()
+    _gcc(["gcc", "-O2", "-Wall", f"-I{sysconfig.get_paths()['include']}", "-o", str(out), str(src),
+          f"-L{lib.parent}", f"-Wl,-rpath,{lib.parent}", "-Wl,--no-as-needed", f"-l:{lib.name}"])
+    return out
+
+
+def unzip(fmu: Path, dest: Path) -> Path:
+    """Unzip ``fmu`` into ``dest/<stem>`` (fresh) and return that folder."""
+    folder = Path(dest) / Path(fmu).stem
+    if folder.exists():
+        shutil.rmtree(folder)
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(folder)
+    return folder
+
+
+def _variables(md) -> dict:
+    return {v.name: v for v in md.modelVariables}
+
+
+def assignment(var, value) -> str:
+    """``T:VR=VALUE`` for the host's -p/-u options."""
+    kind = {"Real": "r", "Integer": "i", "Boolean": "b", "String": "s"}[var.type]
+    if var.type == "Real":
+        text = repr(float(value))
+    elif var.type == "Integer":
+        text = str(int(value))
+    elif var.type == "Boolean":
+        text = "1" if value else "0"
+    else:
+        text = str(value)
+    return f"{kind}:{var.valueReference}={text}"
+
+
+@dataclass
+class HostRun:
+    """One run of the C host: exit code, output, timing and the printed outputs by name."""
+
+    command: list[str]
+    returncode: int
+    stdout: str
+    stderr: str
+    seconds: float
+    time: np.ndarray = field(default_factory=lambda: np.empty(0))
+    values: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.returncode == 0
+
+    def describe(self) -> str:
+        return (f"{shlex.join(self.command)} -> exit {self.returncode}\n"
+                f"stderr:\n{self.stderr[-4000:]}")
+
+
+def host_command(host: Path, fmu: Path, unzipped: Path, params: Mapping | None = None,
+                 inputs: Mapping | None = None, outputs: Sequence[str] = (), start: float = 0.0,
+                 stop: float = 1.0, step: float = 1e-3, extra: Sequence[str] = ()) -> list[str]:
+    """The host's command line for ``fmu`` (variables by name, translated with its modelDescription)."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu))
+    by_name = _variables(md)
+    cmd = [str(host), "-m", md.coSimulation.modelIdentifier, "-g", md.guid,
+           "-s", repr(float(start)), "-t", repr(float(stop)), "-h", repr(float(step))]
+    for name, value in (params or {}).items():
+        cmd += ["-p", assignment(by_name[name], value)]
+    for name, value in (inputs or {}).items():
+        cmd += ["-u", assignment(by_name[name], value)]
+    if outputs:
+        cmd += ["-o", ",".join(str(by_name[n].valueReference) for n in outputs)]
+    return cmd + list(extra) + [str(unzipped)]
+
+
+def run_host(host: Path, fmu: Path, unzipped: Path, params: Mapping | None = None,
+             inputs: Mapping | None = None, outputs: Sequence[str] = (), start: float = 0.0,
+             stop: float = 1.0, step: float = 1e-3, env: Mapping[str, str] | None = None,
+             extra: Sequence[str] = (), timeout: float = 600.0) -> HostRun:
+    """Run the C host on one unzipped FMU; outputs are parsed when it exits with 0."""
+    cmd = host_command(host, fmu, unzipped, params, inputs, outputs, start, stop, step, extra)
+    t0 = _time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(env) if env else None,
+                          timeout=timeout)
+    run = HostRun(cmd, proc.returncode, proc.stdout, proc.stderr, _time.perf_counter() - t0)
+    if run.ok:
+        lines = proc.stdout.strip().splitlines()
+        data = np.array([[float(x) for x in line.split(",")] for line in lines[1:]]).reshape(
+            len(lines) - 1, len(outputs) + 1)
+        run.time = data[:, 0]
+        run.values = {name: data[:, j + 1] for j, name in enumerate(outputs)}
+    return run
+
+
+# ---- the FMPy reference ---------------------------------------------------------------------
+
+def run_fmpy(fmu: Path, unzipped: Path, params: Mapping | None = None,
+             inputs: Mapping | None = None, outputs: Sequence[str] = (), start: float = 0.0,
+             stop: float = 1.0, step: float = 1e-3) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The host's call sequence through FMPy's low-level API, in this process.
+
+    instantiate (logging on) -> set parameters -> setupExperiment -> enterInitializationMode ->
+    set inputs -> exitInitializationMode -> get outputs; per step: set inputs -> doStep ->
+    get outputs; terminate -> fmi2FreeInstance. The library stays loaded (unloading a pythonfmu
+    library corrupts the heap at interpreter exit).
+    """
+    from fmpy import read_model_description
+    from fmpy.fmi1 import calloc, free
+    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    from fmpy.logging import addLoggerProxy
+
+    md = read_model_description(str(fmu))
+    by_name = _variables(md)
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fmpy")
+    log: list[str] = []
+
+    def logger(component, name, status, category, message):
+        log.append(message.decode("utf-8", "replace"))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(callbacks))
+    slave.instantiate(callbacks=callbacks, loggingOn=True)
+
+    def assign(name, value):
+        var = by_name[name]
+        {"Real": slave.setReal, "Integer": slave.setInteger, "Boolean": slave.setBoolean,
+         "String": slave.setString}[var.type]([var.valueReference], [value])
+
+    vrs = [by_name[n].valueReference for n in outputs]
+    n = int(round((stop - start) / step))
+    rows = np.empty((n + 1, len(outputs)))
+    try:
+        for name, value in (params or {}).items():
+            assign(name, value)
+        slave.setupExperiment(startTime=start, stopTime=stop)
+        slave.enterInitializationMode()
+        for name, value in (inputs or {}).items():
+            assign(name, value)
+        slave.exitInitializationMode()
+        for k in range(n + 1):
+            t = start + k * step
+            rows[k] = slave.getReal(vrs) if vrs else []
+            if k == n:
+                break
+            for name, value in (inputs or {}).items():
+                assign(name, value)
+            slave.doStep(t, step, True)
+        slave.terminate()
+    except Exception as exc:
+        raise CHostError(f"FMPy run of {fmu.name} failed: {exc}; log: {log[-5:]}") from exc
+    finally:
+        slave.fmi2FreeInstance(slave.component)
+        slave.callbacks = (callbacks, logger)  # keep the ctypes callbacks alive
+    times = start + np.arange(n + 1) * step
+    return times, {name: rows[:, j] for j, name in enumerate(outputs)}
+
+
+def agreement(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray]) -> tuple[float, int, int, float]:
+    """(max |a - b| over all variables, number of bit-identical samples, number of samples,
+    largest |value| seen) for two result dicts with the same keys."""
+    diff, same, total, scale = 0.0, 0, 0, 0.0
+    for name in a:
+        x, y = np.asarray(a[name]), np.asarray(b[name])
+        if x.shape != y.shape:
+            return float("inf"), 0, max(x.size, y.size), scale
+        diff = max(diff, float(np.max(np.abs(x - y))) if x.size else 0.0)
+        same += int(np.sum(x.view(np.int64) == y.view(np.int64)))
+        total += x.size
+        scale = max(scale, float(np.max(np.abs(x))) if x.size else 0.0)
+    return diff, same, total, scale
+
+
+# ---- the cases compared ---------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Case:
+    """One FMU run compared between the C host and FMPy."""
+
+    label: str
+    fmu: str
+    outputs: tuple[str, ...]
+    params: tuple[tuple[str, object], ...] = ()
+    inputs: tuple[tuple[str, object], ...] = ()
+    stop: float = 1.0
+    step: float = 1e-3
+
+
+CASES: tuple[Case, ...] = (
+    Case("plant, road 0.01 m on all wheels", "VehiclePlant", tuple(PLANT_OUTPUTS) + ("Ft1",),
+         params=(("m", 1600.0), ("linear", False)),
+         inputs=tuple((f"z0{i}", 0.01) for i in range(1, 5)) + tuple((f"u{i}", 0.0) for i in range(1, 5))),
+    Case("road, profile bump", "RoadInput", tuple(ROAD_OUTPUTS), params=(("profile", "bump"), ("seed", 3))),
+    Case("LQG controller, zero inputs", "LqgController", tuple(CONTROL_OUTPUTS),
+         inputs=tuple((s, 0.0) for s in SENSORS)),
+    Case("LQG controller, constant sensors", "LqgController", tuple(CONTROL_OUTPUTS),
+         inputs=(("zr1", 0.002), ("zr2", -0.001), ("zr3", 0.001), ("zr4", 0.0), ("acc5", 0.3),
+                 ("v6", 0.01), ("v7", -0.02))),
+    Case("passive controller, constant sensors", "PassiveController", tuple(CONTROL_OUTPUTS),
+         inputs=(("zr1", 0.002), ("zr2", -0.001), ("zr3", 0.001), ("zr4", 0.0), ("acc5", 0.3),
+                 ("v6", 0.01), ("v7", -0.02))),
+)
+
+
+def compare_case(case: Case, host: Path, fmus: Mapping[str, Path], unzipped: Mapping[str, Path],
+                 env: Mapping[str, str]) -> dict:
+    """Run ``case`` in the C host and in FMPy; the numbers for the section's table."""
+    fmu, folder = fmus[case.fmu], unzipped[case.fmu]
+    kw = dict(params=dict(case.params), inputs=dict(case.inputs), outputs=list(case.outputs),
+              stop=case.stop, step=case.step)
+    run = run_host(host, fmu, folder, env=env, **kw)
+    if not run.ok:
+        raise CHostError(f"C host failed on {case.label}: {run.describe()}")
+    t0 = _time.perf_counter()
+    times, ref = run_fmpy(fmu, folder, **kw)
+    fmpy_seconds = _time.perf_counter() - t0
+    diff, same, total, scale = agreement(run.values, ref)
+    return dict(case=case, run=run, diff=diff, same=same, total=total, scale=scale,
+                time_diff=float(np.max(np.abs(run.time - times))), fmpy_seconds=fmpy_seconds,
+                host=run.values, ref=ref)
+
+
+# ---- the section ----------------------------------------------------------------------------
+
+def _first_error(text: str, *needles: str) -> str:
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    for needle in needles:
+        for ln in lines:
+            if needle in ln:
+                return ln.strip()
+    return lines[-1].strip() if lines else "(no output)"
+
+
+def _needed(binary: Path) -> list[str]:
+    if shutil.which("readelf") is None:
+        return []
+    out = subprocess.run(["readelf", "-d", str(binary)], capture_output=True, text=True).stdout
+    return [ln.split("[", 1)[1].rstrip("]") for ln in out.splitlines() if "(NEEDED)" in ln]
+
+
+def _exit_trials(host: Path, fmu: Path, folder: Path, env: Mapping[str, str], n: int,
+                 extra: Sequence[str]) -> tuple[int, list[int]]:
+    codes = [run_host(host, fmu, folder, outputs=["z1"], stop=0.002, env=env, extra=extra).returncode
+             for _ in range(n)]
+    return sum(c != 0 for c in codes), codes
+
+
+def make_section(figures_dir: Path, quick: bool = False) -> str:
+    """Compile the C host, run the four FMUs in it and against FMPy; return the markdown."""
+    import build_fmu
+
+    fmus = {p.stem: p for p in build_fmu.build_all()}
+    work = Path(tempfile.mkdtemp(prefix="fullcar_c_host_"))
+    try:
+        return _section(work, fmus, quick)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _section(work: Path, fmus: Mapping[str, Path], quick: bool) -> str:
+    snap = work / "fmus"
+    snap.mkdir()
+    fmus = {name: Path(shutil.copy2(path, snap / path.name)) for name, path in fmus.items()}
+    t_build = _time.perf_counter()
+    host = compile_host(work)
+    build_seconds = _time.perf_counter() - t_build
+    unzipped = {name: unzip(path, work / "unzipped") for name, path in fmus.items()}
+    env = python_env()
+    plant, plant_dir = fmus["VehiclePlant"], unzipped["VehiclePlant"]
+    short = dict(outputs=["z1"], stop=0.002)
+
+    # what goes wrong without the recipe
+    bare = run_host(host, plant, plant_dir, env=python_env(preload=False), **short)
+    linked_plain = compile_host(work, "host_as_needed", link_python="as-needed")
+    linked = compile_host(work, "host_linked", link_python="no-as-needed")
+    run_plain_link = run_host(linked_plain, plant, plant_dir, env=python_env(preload=False), **short)
+    run_linked = run_host(linked, plant, plant_dir, env=python_env(preload=False), **short)
+    run_dlopen = run_host(host, plant, plant_dir, env=python_env(preload=False),
+                          extra=["-P", str(libpython())], **short)
+    wrong_home = dict(env, PYTHONHOME="/nonexistent-python-home")
+    run_wrong_home = run_host(host, plant, plant_dir, env=wrong_home, **short)
+    system_path = {k: v for k, v in env.items() if k not in ("PYTHONHOME", "PYTHONPATH")}
+    system_path["PATH"] = "/usr/bin:/bin"
+    run_system_path = run_host(host, plant, plant_dir, env=system_path, **short)
+    venv = work / "venv"
+    venv_made = subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)],
+                               capture_output=True, text=True).returncode == 0
+    if venv_made:
+        in_venv = {k: v for k, v in env.items() if k not in ("PYTHONHOME", "PYTHONPATH")}
+        in_venv["PATH"] = f"{venv / 'bin'}{os.pathsep}{os.environ.get('PATH', '')}"
+        in_venv["VIRTUAL_ENV"] = str(venv)
+        run_venv = run_host(host, plant, plant_dir, env=in_venv, **short)
+        run_venv_fixed = run_host(host, plant, plant_dir, env=dict(in_venv, PYTHONHOME=env["PYTHONHOME"],
+                                                                   PYTHONPATH=env["PYTHONPATH"]), **short)
+
+    # agreement with FMPy
+    results = [compare_case(case, host, fmus, unzipped, env) for case in CASES]
+
+    # ending the process: _exit (default) against exit() with and without dlclose
+    trials = 4 if quick else 12
+    crash_exit, codes_exit = _exit_trials(host, plant, plant_dir, env, trials, ["-e"])
+    crash_dlclose, codes_dlclose = _exit_trials(host, plant, plant_dir, env, trials, ["-c", "-e"])
+    crash_default, codes_default = _exit_trials(host, plant, plant_dir, env, trials, [])
+    dlclose_run = run_host(host, plant, plant_dir, env=env, extra=["-c"], **short)
+    still_loaded = "still loaded" in dlclose_run.stderr
+    embed = compile_embed(work)
+    embed_env = python_env(preload=False)
+    scipy_import = "import numpy, scipy.integrate"
+
+    def embed_trials(mode: str) -> int:
+        return sum(subprocess.run([str(embed), mode, scipy_import], env=embed_env,
+                                  capture_output=True).returncode != 0 for _ in range(trials))
+
+    embed_atexit, embed_main = embed_trials("atexit"), embed_trials("main")
+
+    # ---- markdown ----
+    lib = libpython()
+    md: list[str] = []
+    md.append(
+        "`tests/verification/c_host/host.c` is a minimal FMI 2.0 co-simulation importer in plain C "
+        "(about 340 lines, no Python in it): it `dlopen()`s an unzipped FMU's "
+        "`binaries/linux64/<model>.so`, resolves the `fmi2*` functions, instantiates with a "
+        "logger callback (variadic, formatted with `vsnprintf` to stderr), sets parameters "
+        "(`-p r:43=1600.0`, `-p s:4=bump`), calls setupExperiment and enter/exit "
+        "initialization, sets inputs (`-u r:0=0.01`) in initialization mode and before every "
+        "`fmi2DoStep`, steps with a fixed `h` to the stop time (`t = t0 + k*h`), prints the "
+        "chosen Real outputs as CSV (`%.17g`), terminates and frees. Any status other than "
+        "`fmi2OK` ends it with a nonzero exit code. It is compiled here with the machine's gcc "
+        f"against FMPy's headers ({build_seconds:.1f} s):\n")
+    md.append("```bash\n" + shlex.join(compile_command(Path("host"))).replace(str(ROOT) + "/", "")
+              + "\n```\n")
+    md.append("### What a C host must do for these (pythonfmu) FMUs on Linux\n")
+    md.append(
+        "1. **Provide libpython before loading the FMU.** The FMU's binary calls `Py_*` but has no "
+        "`DT_NEEDED` entry for libpython. Any one of:\n"
+        f"   - `LD_PRELOAD={lib}` (this interpreter's `LIBDIR/INSTSONAME`);\n"
+        "   - `dlopen(libpython, RTLD_NOW | RTLD_GLOBAL)` in the host before the FMU "
+        f"(`host -P {lib}`: {'works' if run_dlopen.ok else 'FAILED: ' + _first_error(run_dlopen.stderr)});\n"
+        f"   - link the host with `-Wl,--no-as-needed -lpython{sysconfig.get_config_var('LDVERSION')}` "
+        f"(+ `-L`/`-Wl,-rpath` to `{lib.parent}`): {'works' if run_linked.ok else 'FAILED'}, "
+        f"`NEEDED` = {', '.join(_needed(linked)) or '?'}. Without `--no-as-needed` the linker drops "
+        f"the unreferenced library (`NEEDED` = {', '.join(_needed(linked_plain)) or '?'}) and loading "
+        f"fails as without it{'' if not run_plain_link.ok else ' (here it did not fail!)'}.\n"
+        "2. **Point the embedded interpreter at the right Python.** pythonfmu 0.7 initializes "
+        "CPython without a program name, so CPython searches `python3` on `PATH` and derives "
+        "`sys.prefix` (standard library, site-packages) from it. Set\n"
+        f"   - `PYTHONHOME={env['PYTHONHOME']}` (`sys.base_prefix` of the Python whose libpython "
+        "is loaded: pins the standard library whatever `PATH` says), and\n"
+        f"   - `PYTHONPATH={env['PYTHONPATH']}` (the site-packages holding numpy, scipy, control; "
+        "in a virtual environment its own site-packages: `.pth` files there are not processed "
+        "from `PYTHONPATH`, so editable installs of those packages would need their paths too).\n"
+        "   The packages must be built for the same Python minor version as the libpython. "
+        "These variables are inherited by every process the host starts (another Python "
+        "started by it would use them too).\n"
+        "3. **Do not let pythonfmu finalize Python at exit.** The host ends with `_exit()` after "
+        "`fmi2Terminate`/`fmi2FreeInstance` and flushing its output (see below).\n")
+    md.append("As shell commands, for any Python with the packages:\n")
+    md.append("```bash\n" + recipe() + "\n./host -m VehiclePlant -g '<guid>' -t 1 -h 0.001 "
+              "-u r:0=0.01 -o 8,9,10 VehiclePlant/\n```\n")
+
+    md.append("### Errors seen without it (this run)\n")
+    md.append("| situation | exit code | what the host reports |\n|---|---|---|")
+
+    def row(label, run, *needles):
+        text = _first_error(run.stderr, *needles) if not run.ok else "runs (exit 0)"
+        text = text.replace(str(work) + "/", "")
+        md.append(f"| {label} | {run.returncode} | `{text.replace('|', '/')}` |")
+
+    row("no libpython (plain run)", bare, "cannot load")
+    row("host linked with plain `-lpython` (as-needed)", run_plain_link, "cannot load")
+    row("`PYTHONHOME` wrong", run_wrong_home, "Fatal Python error", "ModuleNotFound")
+    row("no `PYTHONHOME`/`PYTHONPATH`, `PATH=/usr/bin:/bin`", run_system_path,
+        "ModuleNotFoundError", "Fatal", "Error")
+    if venv_made:
+        row("no `PYTHONHOME`/`PYTHONPATH`, an empty venv first on `PATH`", run_venv,
+            "ModuleNotFoundError", "Fatal", "Error")
+        row("the same venv on `PATH`, with `PYTHONHOME` and `PYTHONPATH`", run_venv_fixed)
+    md.append("")
+    md.append(
+        "A wrong `PYTHONHOME` is fatal to the whole host process (CPython exits while "
+        "`fmi2Instantiate` starts it); a missing package is logged as a Fatal Python exception "
+        "and `fmi2Instantiate` returns NULL. Without `PYTHONHOME` the standard library and "
+        "site-packages follow the first `python3` on `PATH`: with `PATH=/usr/bin:/bin` that is "
+        f"the system's `/usr/bin/python3` ({'present' if Path('/usr/bin/python3').exists() else 'absent'} here), "
+        "and an activated venv becomes `sys.prefix` with only its own site-packages.\n")
+
+    md.append("### Agreement with FMPy (same FMU, same inputs, same call sequence)\n")
+    md.append("| run | steps (h) | outputs | max \\|C host − FMPy\\| | bit-identical samples | "
+              "max \\|value\\| | C host wall time | FMPy wall time |\n|---|---|---|---|---|---|---|---|")
+    for r in results:
+        c = r["case"]
+        md.append(f"| {c.label} | {int(round(c.stop / c.step))} ({c.step:g} s) | "
+                  f"{', '.join(c.outputs)} | {r['diff']:.3g} | {r['same']}/{r['total']} | "
+                  f"{r['scale']:.3g} | {r['run'].seconds:.2f} s | {r['fmpy_seconds']:.2f} s |")
+    md.append("")
+    md.append(
+        "Parameters and inputs: plant with `m = 1600`, `linear = false`, `z01..z04 = 0.01` m, "
+        "`u1..u4 = 0`; road with `profile = bump`; controllers with zero and with constant sensor "
+        "inputs (the LQG design runs inside the C host during initialization). The C host's wall "
+        "time includes starting the interpreter and importing numpy, scipy and control.\n")
+
+    md.append("### Ending the process\n")
+    md.append(
+        "pythonfmu starts the interpreter itself when the host has not (a C host) and finalizes it "
+        "(`Py_Finalize`, in its own thread) from the destructor of a static object, i.e. at `exit()` "
+        "or `dlclose()`. Repeated short plant runs:\n")
+    md.append("| how the host ends | nonzero exits | exit codes |\n|---|---|---|")
+    md.append(f"| `_exit()` after terminate/free (default) | {crash_default}/{trials} | {sorted(set(codes_default))} |")
+    md.append(f"| `exit()` (`host -e`) | {crash_exit}/{trials} | {sorted(set(codes_exit))} |")
+    md.append(f"| `dlclose()` then `exit()` (`host -c -e`) | {crash_dlclose}/{trials} | {sorted(set(codes_dlclose))} |")
+    md.append("")
+    md.append(
+        f"After `dlclose()` the FMU library is {'still loaded' if still_loaded else 'unloaded'} "
+        "(checked with `RTLD_NOLOAD`)" + (", so nothing is unloaded before exit and the "
+        "finalization runs in the exit handlers either way" if still_loaded else "") + ". "
+        "The crash, when it occurs, is a SIGSEGV (-11): heap corruption in the garbage collector "
+        "during `Py_Finalize` (seen with gdb). A ten-line C program without FMI "
+        "(`EMBED_C` in `harness/verify/c_host.py`) that calls `Py_Initialize()`, registers "
+        f"`atexit(Py_Finalize)` and runs `{scipy_import}` ended nonzero in {embed_atexit}/{trials} "
+        f"runs, and in {embed_main}/{trials} when it calls `Py_Finalize()` before returning from "
+        "`main`" + (": the problem is not specific to FMI or pythonfmu. That is consistent with "
+        "exit handlers registered by SciPy's extension modules at import running (exit handlers "
+        "run in reverse order) before a finalization registered earlier" if embed_atexit else
+        " (not reproduced without FMI in this run)") + ". A C host should therefore end with "
+        "`_exit()` once its results are written. "
+        "(Untried alternative: the host initializes Python itself before loading the FMU and never "
+        "finalizes it; pythonfmu then finds `Py_IsInitialized()` true and leaves the interpreter "
+        "alone.)\n")
+    return "\n".join(md)
