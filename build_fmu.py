@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import importlib
+import os
 import re
 import shutil
 import sys
@@ -48,6 +49,9 @@ FMUS: tuple[FmuSpec, ...] = (
     FmuSpec("LqgController", "lqg_controller.py", "controller_vars"),
     FmuSpec("PassiveController", "passive_controller.py", "controller_vars"),
     FmuSpec("RoadInput", "road_input.py", "road_vars"),
+    FmuSpec("LqrController", "lqr_controller.py", "lqr_controller_vars"),
+    FmuSpec("OutputFeedbackController", "output_feedback_controller.py", "output_feedback_controller_vars"),
+    FmuSpec("SkyhookController", "skyhook_controller.py", "skyhook_controller_vars"),
 )
 
 
@@ -150,7 +154,10 @@ def _rezip(src: Path, dest: Path, spec: FmuSpec, digest: str, interface: ModuleT
     """Rewrite the FMU with the patched modelDescription and fixed timestamps (reproducible)."""
     with zipfile.ZipFile(src) as zin:
         names = sorted(n for n in zin.namelist() if not n.endswith("/"))
-        tmp = dest.with_suffix(".fmu.part")
+        # a unique temporary name: two builds at once must not move each other's file
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{dest.stem}-", suffix=".fmu.part", dir=dest.parent)
+        os.close(fd)
+        tmp = Path(tmp_name)
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
             for name in names:
                 data = zin.read(name)

@@ -53,9 +53,10 @@ def ensure_fmus(quiet: bool = True) -> list[Path]:
 def system_for(scenario: Scenario, controller: str) -> System:
     """The shipped system with ``controller``'s FMU and the scenario's parameters.
 
-    A controller reads plant outputs through inputs of the same names; the connections to
-    it are made for every such input its FMU declares, so controllers with other sensor sets
-    (a full-state LQR, skyhook) swap in without another system file.
+    A controller reads plant (or road) outputs through inputs of the same names; the
+    connections to it are made for every such input its FMU declares, so controllers with
+    other sensor sets (a full-state LQR reading the road too, skyhook) swap in without
+    another system file.
     """
     label = resolve_controller(controller)
     system = copy.deepcopy(shipped_system("active"))
@@ -63,10 +64,11 @@ def system_for(scenario: Scenario, controller: str) -> System:
     fmu = FMU_DIR / CONTROLLERS[label]
     system.component("controller").fmu = fmu
     system.connections = [c for c in system.connections if c.target != "controller"]
-    plant_outputs = _variables(system.component("plant").fmu, "output")
+    sources = {name: comp for comp in ("road", "plant")  # plant outputs win a name clash
+               for name in _variables(system.component(comp).fmu, "output")}
     for name in _variables(fmu, "input"):
-        if name in plant_outputs:
-            system.connections.append(Connection("plant", name, "controller", name))
+        if name in sources:
+            system.connections.append(Connection(sources[name], name, "controller", name))
     for name, values in scenario.component_parameters().items():
         system.component(name).parameters.update(values)
     return system

@@ -40,6 +40,9 @@ SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 CONTROLLERS: dict[str, str] = {
     "passive": "PassiveController.fmu",
     "lqg": "LqgController.fmu",
+    "lqr": "LqrController.fmu",
+    "output": "OutputFeedbackController.fmu",
+    "skyhook": "SkyhookController.fmu",
 }
 ALIASES = {"active": "lqg"}
 

@@ -105,13 +105,15 @@ def test_build_reports_no_validation_problems(capsys, fmus):
     code, out, err = _cli(capsys, "build")
     assert code == 0 and err == ""
     lines = out.splitlines()
-    assert len(lines) == 4
+    import build_fmu
+
+    assert len(lines) == len(build_fmu.FMUS)
     paths = []
     for line in lines:
         path, sep, rest = line.rpartition(": ")
         assert sep and rest == "0 validation problems", line
         paths.append(Path(path))
-    assert sorted(p.stem for p in paths) == ["LqgController", "PassiveController", "RoadInput", "VehiclePlant"]
+    assert sorted(p.stem for p in paths) == sorted(spec.name for spec in build_fmu.FMUS)
     for path in paths:
         assert path.is_file()
         assert validate_fmu(str(path)) == []
@@ -223,7 +225,7 @@ def test_export_ssp_holds_the_fmus_and_reads_back(capsys, tmp_path, fmus, monkey
     (["run", "no-such-road"], ["no scenario 'no-such-road'"]),
     (["compare", "{bad_key}"], ["stop_tme", "{bad_key}"]),
     (["run", "bump", "--set", "road.speed"], ["road.speed", "name=value"]),
-    (["run", "bump", "--controller", "skyhook"], ["skyhook"]),
+    (["run", "bump", "--controller", "hydraulic"], ["hydraulic"]),
 ], ids=["unknown-scenario", "unknown-key", "malformed-set", "unknown-controller"])
 def test_invalid_input_is_one_line_on_stderr_and_exit_code_1(capsys, tmp_path, argv, named):
     """Source: CLI docstring, "errors are one line on stderr (--debug adds the traceback) and a

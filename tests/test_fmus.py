@@ -17,7 +17,8 @@ SENSORS = ["zr1", "zr2", "zr3", "zr4", "acc5", "v6", "v7"]
 
 def test_every_fmu_validates(fmus):
     """Source of truth: FMPy's validator (schema, variables, model structure)."""
-    assert set(fmus) == {"VehiclePlant", "LqgController", "PassiveController", "RoadInput"}
+    assert {"VehiclePlant", "LqgController", "PassiveController", "RoadInput", "LqrController",
+            "OutputFeedbackController", "SkyhookController"} == set(fmus)
     for path in fmus.values():
         assert validate_fmu(str(path)) == []
 

@@ -80,7 +80,7 @@ def test_every_shipped_scenario_loads_and_builds_a_valid_system(name, fmus):
     ("stop_time = 1.0\n[[events]]\ntime = 'soon'\ncomponent = 'controller'\nvariable = 'active'\n"
      "value = true\n", ["events[0]", "time", "'soon'"]),
     ("stop_time = 1.0\n[vehicle]\nm = -5.0\n", ["m = -5.0"]),
-    ("stop_time = 1.0\ncontrollers = ['passive', 'skyhook']\n", ["skyhook"]),
+    ("stop_time = 1.0\ncontrollers = ['passive', 'hydraulic']\n", ["hydraulic"]),
     ("description = 'no stop time'\n", ["stop_time"]),
 ], ids=["unknown-top-key", "unknown-vehicle-param", "unknown-design-vehicle-param", "stop-time-string",
         "stop-time-nan", "event-missing-value", "event-extra-key", "event-time-string", "vehicle-negative-mass",
@@ -270,8 +270,8 @@ def test_parameter_the_fmu_lacks_is_refused_when_the_run_starts(tmp_path, fmus):
 
 def test_unknown_controller_label_is_refused():
     """Source: resolve_controller, only passive, lqg (and its alias active) exist."""
-    with pytest.raises(ScenarioError, match="skyhook"):
-        system_for(load_scenario("bump"), "skyhook")
+    with pytest.raises(ScenarioError, match="hydraulic"):
+        system_for(load_scenario("bump"), "hydraulic")
 
 
 # --------------------------------------------------------------------------------- events

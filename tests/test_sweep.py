@@ -12,7 +12,7 @@ from harness.sweep import finished_tasks, load_sweep, read_sweep_csv, run_sweep,
 
 def small_sweep():
     return sweep_from_data({"base": "bump", "controllers": ["passive", "lqg"], "set": ["stop_time=0.8"],
-                            "grid": {"road.bump_height": [0.03, 0.06], "plant.m": [1460.0, -1.0]}}, "smoke")
+                            "grid": {"road.bump_height": [0.03, 0.06], "plant.max_substep": [1e-3, -1.0]}}, "smoke")
 
 
 def test_shipped_sweeps_load():
@@ -38,7 +38,7 @@ def test_bad_sweep_files_are_refused():
 
 def test_sweep_on_local_cluster_with_failures_and_resume(tmp_path):
     """Source of truth: the same points run one by one in this process (run_controller). A point
-    with a refused parameter (m = -1) is a failed row with the FMU's reason; the others match the
+    with a parameter the FMU refuses (max_substep = -1) is a failed row with the FMU's reason; the others match the
     direct runs exactly; --resume runs nothing twice."""
     sweep = small_sweep()
     out = tmp_path / "rows.csv"
@@ -48,8 +48,8 @@ def test_sweep_on_local_cluster_with_failures_and_resume(tmp_path):
     assert len(rows) == 8
     for point in sweep.points:
         row = rows[point.task_id]
-        if dict(point.values)["plant.m"] < 0:
-            assert row["status"] == "failed" and "m = -1.0" in row["error"]
+        if dict(point.values)["plant.max_substep"] < 0:
+            assert row["status"] == "failed" and "max_substep = -1.0" in row["error"]
         else:
             direct = run_controller(sweep.base.with_overrides(point.assignments()), point.controller)
             assert row["status"] == "ok"

@@ -13,17 +13,26 @@ the variable or the cause, and then:
 - a refused ``fmi2DoStep`` returns Discard and leaves the state at the start of the step;
 - a get or set on an unknown value reference is logged and ignored (NaN for a Real get).
 
+Fast paths. pythonfmu's own ``get_real``/``set_real`` call one Python getter or setter per
+variable; a master calls them every step. So a get that asks only for outputs of one type
+is answered from the core's ``output_values()`` list, indexed by value reference, and a
+set of Real inputs without a range goes to the core's ``input_setter`` once its values are
+checked finite; both remember what they worked out per list of value references. Anything else (another reference, a non-finite value, a failing output,
+after terminate) takes the checked path above, which refuses and logs as described.
+
 A host that wants the refusal as a status must watch for log messages with status Error
 (the fullcar harness does; FMPy forwards them when instantiated with ``loggingOn``).
 """
 from __future__ import annotations
 
 import math
+from operator import itemgetter
 from typing import Any, Callable
 
 from .interface import Var
 
 _FALLBACK = {"Real": float("nan"), "Integer": 0, "Boolean": False, "String": ""}
+_PLAN_CACHE = 64  # reference lists remembered per FMI function (a master uses a few, every step)
 
 
 class CallRefused(Exception):
@@ -76,6 +85,7 @@ class Binding:
             for verb in ("get", "set"):
                 name = f"{verb}_{kind.lower()}"
                 setattr(slave, name, self._safe_access(getattr(slave, name), kind))
+        self._install_fast_paths(slave)
 
     # -- logging -----------------------------------------------------------------
     def refuse(self, message: str) -> None:
@@ -134,6 +144,67 @@ class Binding:
                 self.refuse(f"{original.__name__} on value references {list(vrs)}: {exc!r}")
                 return None if values else [fallback] * len(vrs)
         return access
+
+    def _install_fast_paths(self, slave: Any) -> None:
+        """Route gets of outputs and sets of plain Real inputs around the per-variable path."""
+        core = self.core
+        vr_of = {v.name: vr for vr, v in slave.vars.items()}
+        output_values = getattr(core, "output_values", None)
+        if output_values is not None:
+            outputs = [v for v in core.variables if v.causality == "output"]
+            for kind in ("Real", "Integer"):
+                positions = {vr_of[v.name]: i for i, v in enumerate(outputs) if v.type == kind}
+                if positions:
+                    name = f"get_{kind.lower()}"
+                    setattr(slave, name, self._fast_get(output_values, positions, getattr(slave, name)))
+        inputs = {vr_of[v.name]: v.name for v in core.variables
+                  if v.causality == "input" and v.type == "Real" and v.min is None and v.max is None}
+        if inputs:
+            slave.set_real = self._fast_set_real(inputs, slave.set_real)
+
+    @staticmethod
+    def _fast_get(output_values: Callable[[], list], positions: dict[int, int], checked: Callable) -> Callable:
+        pickers: dict[tuple, Callable[[list], list]] = {}  # per list of references: its picker
+
+        def get(vrs):
+            try:
+                key = tuple(vrs)
+                pick = pickers.get(key)
+                if pick is None:
+                    pick = _picker([positions[vr] for vr in key])
+                    if len(pickers) < _PLAN_CACHE:
+                        pickers[key] = pick
+                return pick(output_values())
+            except Exception:  # another reference or a failing output: the checked path logs it
+                return checked(vrs)
+        return get
+
+    def _fast_set_real(self, inputs: dict[int, str], checked: Callable) -> Callable:
+        core, refused = self.core, self.refused
+        plans: dict[tuple, tuple[tuple[str, ...], Callable]] = {}  # per list of references
+
+        def set_real(vrs, values):
+            try:
+                if self.phase != "terminated":
+                    key = tuple(vrs)
+                    plan = plans.get(key)
+                    if plan is None:
+                        names = tuple(inputs[vr] for vr in key)
+                        plan = (names, core.input_setter(names))
+                        if len(plans) < _PLAN_CACHE:
+                            plans[key] = plan
+                    total = sum(values)  # NaN if a value is NaN, +-inf or NaN if one is infinite
+                    if total - total == 0.0:
+                        names, store = plan
+                        store(values)
+                        if refused:
+                            for name in names:
+                                refused.pop(name, None)
+                        return None
+            except Exception:  # another reference or an unexpected value: the checked path
+                pass
+            return checked(vrs, values)  # refuses a non-finite value by name
+        return set_real
 
     # -- FMI calls ---------------------------------------------------------------
     def setup_experiment(self, start_time: float) -> None:
@@ -204,6 +275,18 @@ class Binding:
             self.time = float(state["time"])
             self.refused.clear()
         self._guard("setFMUstate", restore)
+
+
+def _picker(positions: list[int]) -> Callable[[list], list]:
+    """``pick(values)``: ``[values[i] for i in positions]``, by a slice or itemgetter when it can."""
+    first = positions[0]
+    if positions == list(range(first, first + len(positions))):
+        last = first + len(positions)
+        return lambda values: values[first:last]
+    if len(positions) == 1:
+        return lambda values: [values[first]]
+    getter = itemgetter(*positions)
+    return lambda values: list(getter(values))
 
 
 def attach(slave: Any, core: Any) -> Binding:

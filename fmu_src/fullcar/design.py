@@ -15,6 +15,12 @@ speed v above the corner wc = 2 pi v n_c. The controller is sampled with period 
 holds u in between, so the continuous cost and noise are discretized exactly on the
 zero-order-hold model (Van Loan) and the gains come from discrete Riccati equations
 (python-control ``dlqr`` and ``dlqe``).
+
+The pieces are shared by the controller family: ``sampled_model`` (the discretized design
+model with its cost and noise), ``lqr_gain`` (the regulator, also the full-state LQR of
+``design_lqr``), ``kalman_gain`` (the filter) and ``solve_dlyap`` (a balanced Lyapunov solver
+for closed loops that mix metres and newtons); ``fullcar.feedback`` designs the static output
+feedback and ``fullcar.loops`` evaluates any of them on the same model.
 """
 from __future__ import annotations
 
@@ -23,7 +29,7 @@ from dataclasses import dataclass, fields
 
 import control
 import numpy as np
-from scipy.linalg import expm, solve_discrete_lyapunov
+from scipy.linalg import expm, matrix_balance, solve_discrete_lyapunov
 
 from .linear import linearize
 from .model import N_CORNER, N_DOF, N_STATE
@@ -243,47 +249,195 @@ def design_lqg(p: VehicleParams, s: LqgSettings) -> LqgDesign:
         raise DesignError(f"design not computable: {type(exc).__name__}: {exc}") from None
 
 
-def _design(p: VehicleParams, s: LqgSettings) -> LqgDesign:
+@dataclass(frozen=True)
+class SampledModel:
+    """The design model at the sample period: zero-order-hold transition, discrete cost and noise.
+
+    Shared by every sampled design (LQG, full-state LQR, static output feedback), so they
+    optimize the same discrete cost ``sum x'Qd x + 2 x'Nd u + u'Rd u`` under the same road
+    noise ``Wd`` (and, where sensors are used, the same sensor noise ``Vd``).
+    """
+
+    settings: LqgSettings
+    model: AugmentedModel
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    Qd: np.ndarray
+    Rd: np.ndarray
+    Nd: np.ndarray
+    Wd: np.ndarray  # discrete process (road) noise covariance
+    Vd: np.ndarray  # discrete sensor noise covariance (SENSOR_NAMES order)
+
+
+def cost_weight(am: AugmentedModel) -> np.ndarray:
+    """Continuous weight W of [x; u] in J: [Cz Dz]' Qz [Cz Dz]."""
+    czd = np.hstack((am.Cz, am.Dz))
+    return czd.T @ am.Qz @ czd
+
+
+def sampled_model(p: VehicleParams, s: LqgSettings) -> SampledModel:
+    """Discretize the design model of vehicle ``p`` with settings ``s`` (Van Loan, exact ZOH).
+
+    Raises
+    ------
+    DesignError
+        If the discretization at ``s.sample_period`` fails or is not finite.
+
+    Examples
+    --------
+    >>> sm = sampled_model(VehicleParams(), LqgSettings())
+    >>> sm.Phi.shape, sm.Vd.shape
+    ((18, 18), (7, 7))
+    """
+    try:
+        with np.errstate(all="ignore"):
+            return _sampled_model(p, s)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        if isinstance(exc, DesignError):
+            raise
+        raise DesignError(f"design not computable: {type(exc).__name__}: {exc}") from None
+
+
+def _sampled_model(p: VehicleParams, s: LqgSettings) -> SampledModel:
     am = augmented_model(p, s)
     T = s.sample_period
-    W = np.block([[am.Cz.T @ am.Qz @ am.Cz, am.Cz.T @ am.Qz @ am.Dz],
-                  [am.Dz.T @ am.Qz @ am.Cz, am.Dz.T @ am.Qz @ am.Dz]])
     try:
-        Phi, Gamma, Qd, Rd, Nd = zoh_cost(am.A, am.B, W, T)
+        Phi, Gamma, Qd, Rd, Nd = zoh_cost(am.A, am.B, cost_weight(am), T)
         Wd = zoh_noise(am.A, s.road_intensity * am.G @ am.G.T, T)
     except (ValueError, np.linalg.LinAlgError, OverflowError) as exc:
         raise DesignError(f"discretization at sample_period = {T} s failed: {exc}") from None
     if not np.all(np.isfinite(Phi)) or not np.all(np.isfinite(Qd)):
         raise DesignError(f"discretization at sample_period = {T} s is not finite")
+    sigma = [s.noise_zr] * N_CORNER + [s.noise_acc, s.noise_rate, s.noise_rate]
+    return SampledModel(settings=s, model=am, Phi=Phi, Gamma=Gamma, Qd=Qd, Rd=Rd, Nd=Nd, Wd=Wd,
+                        Vd=np.diag(np.square(sigma)))
 
+
+def lqr_gain(sm: SampledModel) -> tuple[np.ndarray, np.ndarray]:
+    """Optimal full-state gain K (u = -K x) and its cost-to-go matrix S on the sampled model.
+
+    python-control's ``dlqr`` gives K; scipy's DARE solver behind it is inaccurate in the
+    uncontrollable road block near the unit circle, so the cost of the gain is evaluated
+    exactly from a Lyapunov equation and one policy-improvement step (Hewer) polishes K.
+
+    Raises
+    ------
+    DesignError
+        If the Riccati equation has no stabilizing solution or it is not finite.
+    """
+    Phi, Gamma, Qd, Rd, Nd = sm.Phi, sm.Gamma, sm.Qd, sm.Rd, sm.Nd
+    try:
+        K, _, _ = control.dlqr(Phi, Gamma, Qd, Rd, Nd)
+    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
+        raise DesignError(f"Riccati equation has no stabilizing solution: {exc}") from None
+    K = np.asarray(K)
+    S = _gain_cost(Phi, Gamma, Qd, Rd, Nd, K)
+    K = np.linalg.solve(Rd + Gamma.T @ S @ Gamma, Gamma.T @ S @ Phi + Nd.T)
+    S = _gain_cost(Phi, Gamma, Qd, Rd, Nd, K)
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(S))):
+        raise DesignError("Riccati solution is not finite")
+    return K, S
+
+
+def kalman_gain(sm: SampledModel) -> tuple[np.ndarray, np.ndarray]:
+    """Measurement-update gain M and a-priori error covariance P of the current estimator.
+
+    Raises
+    ------
+    DesignError
+        If the filter Riccati equation has no stabilizing solution or it is not finite.
+    """
+    am = sm.model
+    try:
+        _, P, _ = control.dlqe(sm.Phi, np.eye(N_AUG), am.C, sm.Wd + 1e-18 * np.eye(N_AUG), sm.Vd)
+    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
+        raise DesignError(f"Riccati equation has no stabilizing solution: {exc}") from None
+    P = np.asarray(P)
+    if not np.all(np.isfinite(P)):
+        raise DesignError("Riccati solution is not finite")
+    return P @ am.C.T @ np.linalg.inv(am.C @ P @ am.C.T + sm.Vd), P
+
+
+def _design(p: VehicleParams, s: LqgSettings) -> LqgDesign:
+    sm = _sampled_model(p, s)
+    am, Phi, T = sm.model, sm.Phi, s.sample_period
     rank = observability_rank(Phi, am.C)
     if rank < N_AUG:
         raise DesignError(
             f"design model not observable from sensors {', '.join(SENSOR_NAMES)} "
             f"at sample_period = {T} s: rank {rank} of {N_AUG}")
-    sigma = [s.noise_zr] * N_CORNER + [s.noise_acc, s.noise_rate, s.noise_rate]
-    Vd = np.diag(np.square(sigma))
-    try:
-        K, _, _ = control.dlqr(Phi, Gamma, Qd, Rd, Nd)
-        _, P, _ = control.dlqe(Phi, np.eye(N_AUG), am.C, Wd + 1e-18 * np.eye(N_AUG), Vd)
-    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
-        raise DesignError(f"Riccati equation has no stabilizing solution: {exc}") from None
-    K, P = np.asarray(K), np.asarray(P)
-    # scipy's DARE solver is inaccurate in the uncontrollable road block near the unit
-    # circle; the cost of the gain from a Lyapunov equation is exact, and one policy
-    # improvement step (Hewer) polishes K against it
-    S = _gain_cost(Phi, Gamma, Qd, Rd, Nd, K)
-    K = np.linalg.solve(Rd + Gamma.T @ S @ Gamma, Gamma.T @ S @ Phi + Nd.T)
-    S = _gain_cost(Phi, Gamma, Qd, Rd, Nd, K)
-    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(P))):
-        raise DesignError("Riccati solution is not finite")
-    M = P @ am.C.T @ np.linalg.inv(am.C @ P @ am.C.T + Vd)
-    design = LqgDesign(settings=s, model=am, Phi=Phi, Gamma=Gamma, Qd=Qd, Rd=Rd, Nd=Nd,
-                       K=K, S=S, M=M, P=P, Wd=Wd, Vd=Vd)
+    M, P = kalman_gain(sm)
+    K, S = lqr_gain(sm)
+    design = LqgDesign(settings=s, model=am, Phi=Phi, Gamma=sm.Gamma, Qd=sm.Qd, Rd=sm.Rd, Nd=sm.Nd,
+                       K=K, S=S, M=M, P=P, Wd=sm.Wd, Vd=sm.Vd)
     radius = float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(design)))))
     if not radius < 1.0:
         raise DesignError(f"closed loop not stable: spectral radius {radius:.6f} >= 1")
     return design
+
+
+@dataclass(frozen=True)
+class LqrDesign:
+    """Full-state discrete LQR on the sampled design model: u_k = -K x_k, x = (vehicle state, road z0).
+
+    ``K`` is the regulator gain of the LQG design with the same settings (the separation
+    principle: LQG = this K applied to the Kalman estimate).
+    """
+
+    sampled: SampledModel
+    K: np.ndarray  # 4 x 18
+    S: np.ndarray  # cost-to-go of K (Lyapunov)
+
+    @property
+    def expected_cost(self) -> float:
+        """Expected cost per sample on the design model, trace(S Wd)."""
+        return float(np.trace(self.S @ self.sampled.Wd))
+
+
+def design_lqr(p: VehicleParams, s: LqgSettings) -> LqrDesign:
+    """Design the sampled full-state LQR for vehicle ``p`` (the sensor noise settings are unused).
+
+    Raises
+    ------
+    DesignError
+        If the discretization fails, the Riccati equation has no stabilizing solution, or the
+        closed loop is not stable.
+
+    Examples
+    --------
+    >>> d = design_lqr(VehicleParams(), LqgSettings())
+    >>> d.K.shape
+    (4, 18)
+    """
+    try:
+        with np.errstate(all="ignore"):
+            sm = _sampled_model(p, s)
+            K, S = lqr_gain(sm)
+            radius = float(np.max(np.abs(np.linalg.eigvals(sm.Phi - sm.Gamma @ K))))
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        if isinstance(exc, DesignError):
+            raise
+        raise DesignError(f"design not computable: {type(exc).__name__}: {exc}") from None
+    if not radius < 1.0:
+        raise DesignError(f"closed loop not stable: spectral radius {radius:.6f} >= 1")
+    return LqrDesign(sampled=sm, K=K, S=S)
+
+
+def solve_dlyap(F: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """X with X = F X F' + Q (discrete Lyapunov equation), solved on the balanced F.
+
+    Closed loops mix states of very different scale (metres and newtons); scipy's solver
+    then loses many digits. A diagonal similarity by powers of two (LAPACK's balancing,
+    exact in floating point) equilibrates F first: with F = T Fb T^-1, X = T Xb T and
+    Xb = Fb Xb Fb' + T^-1 Q T^-1. The result is symmetrized.
+    """
+    if F.size == 0:
+        return np.zeros_like(Q)
+    _, (t, _) = matrix_balance(F, permute=False, separate=True)
+    Fb = F / t[:, None] * t[None, :]
+    Xb = solve_discrete_lyapunov(Fb, Q / t[:, None] / t[None, :])
+    X = Xb * t[:, None] * t[None, :]
+    return 0.5 * (X + X.T)
 
 
 def _gain_cost(Phi, Gamma, Q, R, N, K) -> np.ndarray:

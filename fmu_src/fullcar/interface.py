@@ -1,4 +1,4 @@
-"""The FMU interface contract: every variable of the four FMUs, declared once.
+"""The FMU interface contract: every variable of every FMU, declared once.
 
 The FMU classes register these variables, and ``build_fmu.py`` writes the units,
 descriptions, ranges and dependencies into each modelDescription from the same tables.
@@ -9,11 +9,12 @@ from dataclasses import dataclass, fields
 from typing import Any, Optional
 
 from .design import SENSOR_NAMES, LqgSettings
-from .linear import FORCE_INPUTS, OUTPUT_NAMES, ROAD_INPUTS
+from .linear import FORCE_INPUTS, OUTPUT_NAMES, ROAD_INPUTS, STATE_NAMES
 from .model import N_CORNER
 from .params import PARAMETER_TABLE
 from .plant import PlantSettings
 from .road import RoadSettings
+from .skyhook import SKYHOOK_INPUTS, SkyhookSettings
 
 ALL_INPUTS = "*"  # marker: the output depends on every input
 
@@ -130,21 +131,98 @@ _SETTING_META: dict[str, tuple[str, str]] = {
 }
 
 
-def controller_vars(name_of_design: str = "LQG") -> list[Var]:
-    """Variables of LqgController and PassiveController (identical, so either swaps in)."""
-    inputs = [Var(n, "input", start=0.0, unit=u, description=f"sensor: plant output {n}")
-              for n, u in zip(SENSOR_NAMES, ("m",) * 4 + ("m/s2", "rad/s", "rad/s"))]
+def _controller_outputs() -> list[Var]:
+    """u1..u4 and saturated_samples: what every controller gives, so any of them swaps in."""
     outputs = [Var(n, "output", unit="N", description=f"actuator force command, corner {i + 1}")
                for i, n in enumerate(FORCE_INPUTS)]
     outputs.append(Var("saturated_samples", "output", type="Integer",
                        description="number of samples at which the actuator limit u_max clipped the force"))
-    params = [Var(f.name, "parameter", start=f.default, unit=_SETTING_META[f.name][0] or None,
-                  description=f"{name_of_design}: {_SETTING_META[f.name][1]}", min=0.0)
-              for f in fields(LqgSettings)]
-    params += vehicle_parameter_vars()
-    params.append(Var("active", "parameter", type="Boolean", start=True, variability="tunable",
-                      description="control on (true) or zero force (false); may change during the run"))
-    return inputs + outputs + params
+    return outputs
+
+
+def _design_params(name_of_design: str, unused: tuple[str, ...] = ()) -> list[Var]:
+    """The LqgSettings fields as parameters; ``unused`` ones are accepted but do nothing."""
+    params = []
+    for f in fields(LqgSettings):
+        text = _SETTING_META[f.name][1]
+        if f.name in unused:
+            text = (f"not used by {name_of_design} (accepted so that systems and scenarios written "
+                    f"for LqgController run unchanged): {text}")
+        else:
+            text = f"{name_of_design}: {text}"
+        params.append(Var(f.name, "parameter", start=f.default, unit=_SETTING_META[f.name][0] or None,
+                          description=text, min=0.0))
+    return params
+
+
+def _active_param() -> Var:
+    return Var("active", "parameter", type="Boolean", start=True, variability="tunable",
+               description="control on (true) or zero force (false); may change during the run")
+
+
+def controller_vars(name_of_design: str = "LQG") -> list[Var]:
+    """Variables of LqgController and PassiveController (identical, so either swaps in)."""
+    inputs = [Var(n, "input", start=0.0, unit=u, description=f"sensor: plant output {n}")
+              for n, u in zip(SENSOR_NAMES, ("m",) * 4 + ("m/s2", "rad/s", "rad/s"))]
+    return inputs + _controller_outputs() + _design_params(name_of_design) + vehicle_parameter_vars() + [
+        _active_param()]
+
+
+_NOISE_SETTINGS = ("noise_zr", "noise_acc", "noise_rate")
+
+
+def _measured(names, source: str) -> list[Var]:
+    """Controller inputs named as the outputs of ``source`` they read, with those outputs' units."""
+    table = {v.name: v for v in (_plant_outputs() if source == "plant" else road_vars())}
+    return [Var(n, "input", start=0.0, unit=table[n].unit, description=f"{source} output {n}: {table[n].description}")
+            for n in names]
+
+
+def lqr_controller_vars() -> list[Var]:
+    """Variables of LqrController: the 14 plant states and the road under the wheels in, u out.
+
+    Inputs z1..z7, v1..v7 (plant outputs) and z01..z04 (RoadInput outputs): the full state of
+    the design model (vehicle and road), see ``lqr_controller.py``.
+    """
+    inputs = _measured(STATE_NAMES, "plant") + _measured(ROAD_INPUTS, "road")
+    return inputs + _controller_outputs() + _design_params("LQR", unused=_NOISE_SETTINGS) + \
+        vehicle_parameter_vars() + [_active_param()]
+
+
+def output_feedback_controller_vars() -> list[Var]:
+    """Variables of OutputFeedbackController: LqgController's sensors, outputs and parameters."""
+    inputs = [Var(v.name, "input", start=0.0, unit=v.unit, description=f"sensor: {v.description}")
+              for v in _measured(SENSOR_NAMES, "plant")]
+    return inputs + _controller_outputs() + _design_params("output feedback") + vehicle_parameter_vars() + [
+        _active_param()]
+
+
+_SKYHOOK_META: dict[str, tuple[Optional[str], str]] = {
+    "c_sky": ("N.s/m", "skyhook damping per corner: u_i = c_sky * (v5 + x_i v6 + y_i v7) - c_ground * v_i"),
+    "c_ground": ("N.s/m", "groundhook damping per corner (wheel velocity)"),
+    "mode": (None, "active (ideal force) or semi_active (dissipative only: u_i * vr_i >= 0, |u_i| <= c_max |vr_i|)"),
+    "c_max": ("N.s/m", "semi_active: largest damping coefficient of the variable damper"),
+}
+
+
+def skyhook_controller_vars() -> list[Var]:
+    """Variables of SkyhookController: velocities and deflection rates in, u out.
+
+    Besides its own parameters it accepts LqgController's (the design ones unused), so it
+    swaps into any system or scenario written for LqgController.
+    """
+    inputs = _measured(SKYHOOK_INPUTS, "plant")
+    own = []
+    for f in fields(SkyhookSettings):
+        if f.name in _SKYHOOK_META:
+            unit, text = _SKYHOOK_META[f.name]
+            kind = "String" if isinstance(f.default, str) else "Real"
+            own.append(Var(f.name, "parameter", type=kind, start=f.default, unit=unit,
+                           description=f"skyhook: {text}", min=0.0 if kind == "Real" else None))
+    shared = ("u_max", "sample_period")
+    unused = tuple(f.name for f in fields(LqgSettings) if f.name not in shared)
+    return inputs + _controller_outputs() + own + _design_params("skyhook", unused=unused) + \
+        vehicle_parameter_vars() + [_active_param()]
 
 
 _ROAD_META: dict[str, tuple[Optional[str], str]] = {
