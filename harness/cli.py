@@ -6,6 +6,7 @@
     fullcar compare SCENARIO [--controllers passive,lqg] [--set key=value ...]
     fullcar export-ssp [--system active|passive] [--scenario NAME] [-o FILE]
     fullcar sweep SWEEP [--workers N | --scheduler tcp://host:port] [--out CSV] [--resume]
+    fullcar weights [--body-acc A --travel Z --tire T --force F]   q1..q4 from allowed RMS values
     fullcar verify [--quick]             regenerate docs/verification.md
     fullcar bench [--quick]              regenerate docs/performance.md
 
@@ -106,6 +107,21 @@ def cmd_sweep(args) -> int:
     return 0 if report.failed == 0 else 3
 
 
+def cmd_weights(args) -> int:
+    from fullcar.weights import RmsLimits, rms_of_weights, weights_for_limits
+
+    print("Table 3 weights (q1 = 0.1, q2 = 9, q3 = 3600, q4 = 2.25e-6) on the design road model give RMS:")
+    print("  " + str(rms_of_weights()).replace("\n", "\n  "))
+    if args.body_acc is None:
+        return 0
+    limits = RmsLimits(body_acceleration=args.body_acc, suspension_travel=args.travel,
+                       tire_deflection=args.tire, actuator_force=args.force)
+    result = weights_for_limits(limits, controller=args.controller)
+    print()
+    print(result)
+    return 0 if result.feasible else 4
+
+
 def cmd_verify(args) -> int:
     from .verify import write_document
 
@@ -150,6 +166,13 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--out", type=Path, help="results CSV (default artifacts/sweeps/<name>.csv)")
     w.add_argument("--resume", action="store_true", help="continue an interrupted sweep, skipping finished points")
     w.set_defaults(func=cmd_sweep)
+    q = sub.add_parser("weights", help="LQR weights q1..q4 from allowed RMS values (Bryson, then iterated)")
+    q.add_argument("--body-acc", type=float, help="allowed RMS body heave acceleration [m/s2]")
+    q.add_argument("--travel", type=float, help="allowed RMS suspension deflection, each corner [m]")
+    q.add_argument("--tire", type=float, help="allowed RMS tire deflection, each corner [m]")
+    q.add_argument("--force", type=float, help="allowed RMS actuator force, each corner [N]")
+    q.add_argument("--controller", choices=["lqg", "lqr"], default="lqg", help="loop the RMS values are for")
+    q.set_defaults(func=cmd_weights)
     v = sub.add_parser("verify", help="run the verification checks and write docs/verification.md")
     v.add_argument("--quick", action="store_true", help="fewer points, shorter runs")
     v.add_argument("--only", help="comma-separated sections (monolithic, peers, linear_theory, kalman, paper, c_host)")
@@ -163,6 +186,9 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``fullcar`` console script."""
     args = parser().parse_args(argv)
+    if args.func is cmd_weights and args.body_acc is not None and None in (args.travel, args.tire, args.force):
+        print("fullcar: error: weights needs all four limits: --body-acc --travel --tire --force", file=sys.stderr)
+        return 2
     logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     if not args.debug:
