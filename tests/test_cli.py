@@ -350,3 +350,21 @@ def test_report_shows_set_overrides(capsys, short_toml, tmp_path, fmus):
     report = (out_dir / "report.md").read_text()
     scenario_section = report.split("## Scenario", 1)[1].split("## Metrics", 1)[0]
     assert "12.5" in scenario_section, scenario_section
+
+
+def test_compare_all_five_controllers(capsys, short_toml, tmp_path, fmus):
+    """Issue 7's comparison from the CLI: every controller swaps into the same system (only the
+    controller FMU changes) and the report has a column and a change-% column for each; the
+    comfort vs road-holding plane is drawn with one point per controller."""
+    out_dir = tmp_path / "five"
+    code, out, err = _cli(capsys, "compare", short_toml, "--controllers", "passive,lqr,lqg,output,skyhook",
+                          "--out", out_dir)
+    assert code == 0, err
+    header = next(line for line in (out_dir / "report.md").read_text().splitlines() if line.startswith("| metric"))
+    for label in ("passive", "lqr", "lqg", "output", "skyhook"):
+        assert f"| {label} |" in header
+    for label in ("lqr", "lqg", "output", "skyhook"):
+        assert f"{label} change %" in header
+    assert (out_dir / "tradeoff.png").stat().st_size > 0
+    summary = json.loads((out_dir / "summary.json").read_text())
+    assert summary["metrics"]["skyhook"]["rms_u1"] > 0 and summary["metrics"]["passive"]["rms_u1"] == 0
