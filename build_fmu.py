@@ -165,6 +165,7 @@ def _rezip(src: Path, dest: Path, spec: FmuSpec, digest: str, interface: ModuleT
                     data = _patch_model_description(data, spec, digest, interface)
                 zout.writestr(zipfile.ZipInfo(name, _ZIP_DATE), data, compress_type=zipfile.ZIP_DEFLATED)
             zout.writestr(zipfile.ZipInfo(HASH_FILE, _ZIP_DATE), digest + "\n")
+    tmp.chmod(0o644)  # mkstemp creates it private
     tmp.replace(dest)  # atomic: a run using the old FMU keeps its extracted copy
 
 
