@@ -67,6 +67,7 @@ import logging
 import math
 import os
 import shutil
+import signal
 import tempfile
 import threading
 import time as _time
@@ -432,6 +433,12 @@ def _check_fmu_file(comp: Component) -> tuple[ModelDescription | None, list[str]
         names = set(zf.namelist())
         if "modelDescription.xml" not in names:
             return None, [f"{where}: {str(path)!r} has no modelDescription.xml"]
+        try:
+            corrupt = zf.testzip()
+        except (zipfile.BadZipFile, OSError, EOFError) as exc:
+            corrupt = f"({exc})"
+        if corrupt is not None:
+            return None, [f"{where}: {str(path)!r} is a corrupt archive: member {corrupt} fails its CRC check"]
         version = _fmi_version(zf)
     if version is None:
         return None, [f"{where}: the modelDescription.xml of {str(path)!r} is not XML with an fmiVersion"]
@@ -780,7 +787,10 @@ class _Instance:
 
     def load(self, logging_on: bool) -> None:
         md = self.model.md
-        unzipdir = self.library = _extract(self.model.path)
+        try:
+            unzipdir = self.library = _extract(self.model.path)
+        except (zipfile.BadZipFile, OSError, EOFError) as exc:
+            raise FmuError(f"component {self.name!r}: cannot extract {str(self.model.path)!r}: {exc}") from exc
         try:
             self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
                                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
@@ -873,19 +883,24 @@ class _Exchange:
     Each connected output has a slot in the buffer of its type group, slots grouped by
     source component, so one ``fmi2Get<group>`` per source writes straight into the
     buffer. A target's inputs are sorted by slot; when they are a contiguous run of
-    slots the ``fmi2Set<group>`` reads the buffer in place, else one ``np.take``
+    slots the ``fmi2Set<group>`` reads the buffer in place, else one ``take``
     gathers them first.
+
+    ``observed`` variables (those of readers that read after every step, of components that
+    step every base step) get slots after their component's connected outputs, so the same
+    get call fetches them too: one ``fmi2Get<group>`` per component and group, whatever is
+    connected or recorded.
     """
 
     def __init__(self, instances: dict[str, _Instance], connections: Sequence[Connection],
-                 order: Sequence[str]) -> None:
+                 order: Sequence[str], observed: Iterable[VariableInfo] = ()) -> None:
         self.signals: dict[str, np.ndarray] = {}
         self.slot_of: dict[tuple[str, str], tuple[str, int]] = {}
         self.slot_names: dict[str, list[str]] = {g: [] for g in _GROUPS}
         sources: dict[tuple[str, str], list[VariableInfo]] = {}
-        for con in connections:
-            var = instances[con.source].model.variables[con.source_variable]
-            bucket = sources.setdefault((con.source, var.group), [])
+        connected = [instances[con.source].model.variables[con.source_variable] for con in connections]
+        for var in [*connected, *observed]:
+            bucket = sources.setdefault((var.component, var.group), [])
             if var not in bucket:
                 bucket.append(var)
         for group in _GROUPS:
@@ -930,7 +945,7 @@ class _Exchange:
                 source = index = out = None
                 ptr = _pointer(signal, slots[0], _CTYPE[group])
             else:
-                source, index = signal, np.array(slots, dtype=np.intp)
+                source, index = signal.take, np.array(slots, dtype=np.intp)
                 out = np.zeros(len(slots), _NP_DTYPE[group])
                 ptr = _pointer(out, 0, _CTYPE[group])
             self._keep += [vrs, index, out]
@@ -940,9 +955,9 @@ class _Exchange:
 
 def _set_inputs(inst: _Instance, t: float) -> None:
     handle = inst.handle
-    for fn, vrs, n, ptr, source, index, out, name in inst.set_ops:
-        if source is not None:
-            np.take(source, index, None, out, "clip")
+    for fn, vrs, n, ptr, take, index, out, name in inst.set_ops:
+        if take is not None:
+            take(index, None, out, "clip")
         status = fn(handle, vrs, n, ptr)
         if status > 1:
             raise inst.error(name, status, t)
@@ -968,10 +983,13 @@ def _get_outputs(inst: _Instance, t: float) -> None:
 class ValueReader:
     """Reads a fixed list of variables after a step, as cheaply as possible.
 
-    Connected outputs come from the values the master already read this step; every
-    other variable costs one ``fmi2Get<type>`` per component and type. After
-    :meth:`read`, ``values[group]`` holds the variables of that group (Real, Integer,
-    Boolean) in request order, and ``layout[i]`` says where variable ``i`` is.
+    Variables the master exchanges come from the values it already read this step: the
+    connected outputs, and every variable of a reader made with ``every=1`` (the master
+    then fetches them with its own get of their component, see ``_Exchange``). Any
+    other variable costs one ``fmi2Get<type>`` per component and type at :meth:`read`.
+    After :meth:`read`, ``values[group]`` holds the variables of that group (Real,
+    Integer, Boolean) in request order, and ``layout[i]`` says where variable ``i`` is;
+    the ``values`` arrays stay the same objects for the whole run.
     Create readers in ``Observer.start``.
     """
 
@@ -980,61 +998,71 @@ class ValueReader:
         self.layout: list[tuple[str, int]] = []
         self.values: dict[str, np.ndarray] = {}
         self._run = run
-        # Per group, values land in a pool (already-read ones first, then one block per
-        # component), which is then put in request order unless it already is.
-        self._gathers: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        self._gets: list[tuple[_Instance, Callable, Any, int, Any, str]] = []
-        self._reorders: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        by_group: dict[str, list[VariableInfo]] = {g: [] for g in _GROUPS}
+        self._by_group: dict[str, list[VariableInfo]] = {g: [] for g in _GROUPS}
         for var in self.variables:
             if var.group is None:
                 raise SystemStructureError(f"cannot read {var.qualified}: {var.type} variables are not supported")
-            self.layout.append((var.group, len(by_group[var.group])))
-            by_group[var.group].append(var)
-        for group, group_vars in by_group.items():
-            self.values[group] = self._plan_group(group, group_vars)
+            self.layout.append((var.group, len(self._by_group[var.group])))
+            self._by_group[var.group].append(var)
+        for group, group_vars in self._by_group.items():
+            self.values[group] = np.zeros(len(group_vars), _NP_DTYPE[group])
+        self.plan()
 
-    def _plan_group(self, group: str, group_vars: list[VariableInfo]) -> np.ndarray:
-        slot_of = self._run.exchange.slot_of
-        pool = np.zeros(len(group_vars), _NP_DTYPE[group])
-        position = [0] * len(group_vars)
-        already = [(i, slot_of[(v.component, v.name)][1]) for i, v in enumerate(group_vars)
-                   if (v.component, v.name) in slot_of]
-        if already:
-            index = np.array([slot for _, slot in already], dtype=np.intp)
-            self._gathers.append((self._run.exchange.signals[group], index, pool[:len(already)]))
-            for p, (i, _) in enumerate(already):
-                position[i] = p
-        extra: dict[str, list[tuple[int, VariableInfo]]] = {}
+    def plan(self) -> None:
+        """Work out the reads against the run's current exchange (again when it changes)."""
+        # Per group, values land in a pool (already-read ones first, then one block per
+        # component), which is then put in request order unless it already is.
+        self._gathers: list[tuple[Callable, np.ndarray, np.ndarray]] = []  # (source.take, index, out)
+        self._gets: list[tuple[_Instance, Callable, Any, int, Any, str]] = []
+        self._reorders: list[tuple[Callable, np.ndarray, np.ndarray]] = []
+        for group, group_vars in self._by_group.items():
+            self._plan_group(group, group_vars, self.values[group])
+
+    def _plan_group(self, group: str, group_vars: list[VariableInfo], values: np.ndarray) -> None:
+        exchange = self._run.exchange
+        slot_of = exchange.slot_of
+        already = [i for i, v in enumerate(group_vars) if (v.component, v.name) in slot_of]
+        extra: dict[str, list[int]] = {}
         for i, v in enumerate(group_vars):
             if (v.component, v.name) not in slot_of:
-                extra.setdefault(v.component, []).append((i, v))
+                extra.setdefault(v.component, []).append(i)
+        if not extra:  # all exchanged: one gather, straight into request order
+            if already:
+                index = np.array([slot_of[(v.component, v.name)][1] for v in group_vars], dtype=np.intp)
+                self._gathers.append((exchange.signals[group].take, index, values))
+            return
+        # the pool: the exchanged values first, then one block per component
+        pool_order = already + [i for items in extra.values() for i in items]
+        in_order = pool_order == list(range(len(group_vars)))
+        pool = values if in_order else np.zeros(len(group_vars), _NP_DTYPE[group])
+        if already:
+            index = np.array([slot_of[(group_vars[i].component, group_vars[i].name)][1] for i in already],
+                             dtype=np.intp)
+            self._gathers.append((exchange.signals[group].take, index, pool[:len(already)]))
         offset = len(already)
         for comp, items in extra.items():
             inst = self._run.instances[comp]
-            vrs = (c_uint * len(items))(*[v.value_reference for _, v in items])
+            vrs = (c_uint * len(items))(*[group_vars[i].value_reference for i in items])
             ptr = _pointer(pool, offset, _CTYPE[group])
             self._gets.append((inst, inst.raw[group][0], vrs, len(items), ptr, f"fmi2Get{group}"))
-            for p, (i, _) in enumerate(items, start=offset):
-                position[i] = p
             offset += len(items)
-        if position == list(range(len(group_vars))):
-            return pool
-        values = np.zeros(len(group_vars), _NP_DTYPE[group])
-        self._reorders.append((pool, np.array(position, dtype=np.intp), values))
-        return values
+        if not in_order:
+            position = [0] * len(group_vars)
+            for p, i in enumerate(pool_order):
+                position[i] = p
+            self._reorders.append((pool.take, np.array(position, dtype=np.intp), values))
 
     def read(self) -> None:
         """Fill ``values`` with the variables' current values."""
-        take = np.take
-        for source, index, out in self._gathers:
-            take(source, index, None, out, "clip")
+        # (bound ndarray.take: numpy's np.take wrapper costs more than the copy of a few values)
+        for take, index, out in self._gathers:
+            take(index, None, out, "clip")
         for inst, fn, vrs, n, ptr, name in self._gets:
             status = fn(inst.handle, vrs, n, ptr)
             if status > 1:
                 raise inst.error(name, status, self._run.time)
-        for source, index, out in self._reorders:
-            take(source, index, None, out, "clip")
+        for take, index, out in self._reorders:
+            take(index, None, out, "clip")
 
     def row(self) -> tuple:
         """The values in request order as Python scalars (after :meth:`read`)."""
@@ -1077,10 +1105,16 @@ class RunInfo:
         raise SystemStructureError(f"{qualified!r} names no component of system {self.system_name!r} "
                                    f"(expected 'component.variable')")
 
-    def reader(self, variables: Iterable[str | VariableInfo]) -> ValueReader:
-        """A :class:`ValueReader` for ``variables`` (names or :class:`VariableInfo`)."""
+    def reader(self, variables: Iterable[str | VariableInfo], every: int | None = None) -> ValueReader:
+        """A :class:`ValueReader` for ``variables`` (names or :class:`VariableInfo`).
+
+        ``every``: how many steps apart the reader will read, if known. With ``every=1``
+        the master fetches the variables with its own get call of each component after
+        each step (no extra FMI call per step); otherwise :meth:`ValueReader.read` makes
+        one get per component and type when it is called.
+        """
         infos = [v if isinstance(v, VariableInfo) else self.variable(v) for v in variables]
-        return self._run.add_reader(infos)
+        return self._run.add_reader(infos, every)
 
 
 # --------------------------------------------------------------------------------------
@@ -1111,15 +1145,33 @@ class _Run:
             inst.log.clock = lambda: self.steps_taken
         self.exchange: _Exchange | None = None
         self.observed: set[tuple[str, str]] = {(c.source, c.source_variable) for c in self.connections}
+        self.readers: list[ValueReader] = []
+        self.every_step_variables: list[VariableInfo] = []  # fetched by the exchange's gets
         self.period = math.lcm(*[i.multiple for i in self.instances.values()])
         self.plans: dict[int, _Plan] = {}
         self.time = self.settings.start_time
+        self.interrupted = False  # set by the SIGINT handler, checked between macro steps
         self.steps_taken = 0
 
-    def add_reader(self, variables: list[VariableInfo]) -> ValueReader:
+    def add_reader(self, variables: list[VariableInfo], every: int | None = None) -> ValueReader:
         self.observed |= {(v.component, v.name) for v in variables}
         self.plans.clear()
-        return ValueReader(self, variables)
+        if every == 1:
+            # components that step every base step only: a slower one is read as it is when read,
+            # which an event may have changed since its last step
+            new = [v for v in variables if v.group is not None and self.instances[v.component].multiple == 1
+                   and (v.component, v.name) not in self.exchange.slot_of]
+            if new:
+                # the exchange's gets now fetch these too: rebuild it, refill it, re-plan the readers
+                self.every_step_variables += new
+                self.exchange = _Exchange(self.instances, self.connections, self.order, self.every_step_variables)
+                for name in self.order:
+                    _get_outputs(self.instances[name], self.time)
+                for reader in self.readers:
+                    reader.plan()
+        reader = ValueReader(self, variables)
+        self.readers.append(reader)
+        return reader
 
     # ---- plans -----------------------------------------------------------------------
 
@@ -1231,6 +1283,11 @@ class _Run:
         for event, var, value in events:
             self.instances[event.component].set_value(var, value, t)
 
+    def check_interrupt(self) -> None:
+        """Raise KeyboardInterrupt if Ctrl-C was pressed since the run started."""
+        if self.interrupted:
+            raise KeyboardInterrupt("interrupted (SIGINT) at t = %r" % (self.time,))
+
     def close(self) -> list[BaseException]:
         errors: list[BaseException] = []
         corrupted = {i.library for i in self.instances.values() if i.state == "fatal"}
@@ -1241,6 +1298,28 @@ class _Run:
             except BaseException as exc:  # noqa: BLE001 - every instance must still be freed
                 errors.append(exc)
         return errors
+
+
+def _catch_sigint(run: "_Run"):
+    """Turn Ctrl-C into a flag the step loop checks between FMU calls.
+
+    The FMUs' Python code runs in this thread: a KeyboardInterrupt raised inside it would
+    become fmi2Fatal (and free the instance). The loop raises it between macro steps
+    instead; a second Ctrl-C interrupts at once. Returns the handler to restore, or None
+    when not in the main thread (signals can only be handled there).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        if run.interrupted:
+            raise KeyboardInterrupt
+        run.interrupted = True
+
+    try:
+        return signal.signal(signal.SIGINT, handler)
+    except ValueError:
+        return None
 
 
 class Master:
@@ -1355,9 +1434,12 @@ class Master:
         wall = _time.perf_counter()
         started: list[Any] = []
         failure: BaseException | None = None
+        previous_handler = _catch_sigint(run)
         try:
             run.instantiate()
+            run.check_interrupt()
             run.initialize()
+            run.check_interrupt()
             info = RunInfo(run)
             for observer in self.observers:
                 observer.start(info)
@@ -1367,6 +1449,8 @@ class Master:
             failure = exc
             raise
         finally:
+            if previous_handler is not None:
+                signal.signal(signal.SIGINT, previous_handler)
             self._finish(run, started, failure, wall)
         return RunResult(self.summary, tuple(o.result() for o in self.observers if isinstance(o, Recorder)))
 
@@ -1399,6 +1483,8 @@ class Master:
         gauss_seidel = s.algorithm == GAUSS_SEIDEL
         observer_steps = [o.step for o in observers]
         for k in range(n):
+            if run.interrupted:
+                run.check_interrupt()
             t = start + k * h
             t_next = start + (k + 1) * h
             run.time = t

@@ -5,9 +5,10 @@ The master tells each observer, in this order:
 ``start(info)``
     once, after initialization, with a :class:`harness.master.RunInfo`: the time grid
     (``start_time``, ``step``, ``n_steps``, ``output_interval``), ``variable(name)``
-    and ``reader(names)``, which prepares the cheapest way to read variables after a step
-    (connected outputs from the values the master already read, the rest with one get
-    call per component and type). Values at ``t_0`` can be read here.
+    and ``reader(names, every)``, which prepares the cheapest way to read variables after
+    a step (connected outputs from the values the master already read; for a reader that
+    reads every step, ``every=1``, the rest joins the master's own get of each component;
+    otherwise one get call per component and type). Values at ``t_0`` can be read here.
 ``step(k, t)``
     after each macro step; ``k`` steps are done and ``t = start_time + k * step``.
 ``finish(summary)``
@@ -15,12 +16,13 @@ The master tells each observer, in this order:
 """
 from __future__ import annotations
 
+import os
 import sys
 from typing import IO, TYPE_CHECKING, Protocol, Sequence
 
 import numpy as np
 
-from .errors import SystemStructureError
+from .errors import ScenarioError, SystemStructureError
 
 if TYPE_CHECKING:
     from .master import RunInfo, RunSummary, ValueReader
@@ -28,6 +30,14 @@ if TYPE_CHECKING:
 __all__ = ["Observer", "Recorder", "ProgressObserver"]
 
 _COLUMN_DTYPE = {"Real": np.float64, "Integer": np.int32, "Enumeration": np.int32, "Boolean": np.bool_}
+
+
+def _memory_budget() -> float:
+    """Half the physical memory [bytes] (a recording above it would end in the OOM killer)."""
+    try:
+        return 0.5 * os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 8 * 2**30
 
 
 class Observer(Protocol):
@@ -81,7 +91,7 @@ class Recorder:
         self._rows = 0
         self._every = 1
         self._reader: "ValueReader | None" = None
-        self._matrix: np.ndarray | None = None
+        self._copies: list[tuple[np.ndarray, np.ndarray]] = []
 
     def start(self, info: "RunInfo") -> None:
         """Resolve the variables, allocate every row and record the one at ``t_0``."""
@@ -93,12 +103,15 @@ class Recorder:
         self._every = info.steps_per(interval, "recorder interval")
         n_rows = info.n_steps // self._every + 1
         dtype = [("time", np.float64)] + [(v.qualified, _COLUMN_DTYPE[v.type]) for v in infos]
+        need = n_rows * np.dtype(dtype).itemsize
+        if need > _memory_budget():
+            raise ScenarioError(
+                f"recording {len(infos)} variables at {n_rows} points needs {need / 2**30:.1f} GiB, more than "
+                f"half this machine's memory: record fewer variables or use a longer output interval")
         self._data = np.zeros(n_rows, dtype=dtype)
         self._data["time"] = info.start_time + np.arange(n_rows) * interval
-        all_real = all(v.type == "Real" for v in infos)
-        # Rows of an all-float64 record are float64 vectors: one copy per sample.
-        self._matrix = self._data.view(np.float64).reshape(n_rows, len(dtype)) if all_real else None
-        self._reader = info.reader(infos)
+        self._reader = info.reader(infos, every=self._every)
+        self._copies = self._plan_copies(infos)
         self._rows = 0
         self.complete = False
         self._sample()
@@ -112,14 +125,35 @@ class Recorder:
         """Mark the recording complete when the run completed."""
         self.complete = summary.status == "completed" and self._rows == len(self._data)
 
+    def _plan_copies(self, infos: list) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(destination, source) pairs that copy one sample into a row, one pair per run of columns.
+
+        A run is a stretch of consecutive columns of one type whose values are consecutive in
+        the reader's buffer of their group; the destination is a strided (rows x run) view of
+        the record, so a sample costs one array copy per run, not one Python value per column.
+        """
+        data, layout, values = self._data, self._reader.layout, self._reader.values
+        copies = []
+        i = 0
+        while i < len(infos):
+            group, first = layout[i]
+            j = i + 1
+            while (j < len(infos) and layout[j] == (group, first + j - i)
+                   and _COLUMN_DTYPE[infos[j].type] == _COLUMN_DTYPE[infos[i].type]):
+                j += 1
+            dtype = np.dtype(_COLUMN_DTYPE[infos[i].type])
+            destination = np.ndarray((len(data), j - i), dtype=dtype, buffer=data,
+                                     offset=data.dtype.fields[infos[i].qualified][1],
+                                     strides=(data.itemsize, dtype.itemsize))
+            copies.append((destination, values[group][first:first + j - i]))
+            i = j
+        return copies
+
     def _sample(self) -> None:
-        reader = self._reader
-        reader.read()
+        self._reader.read()
         i = self._rows
-        if self._matrix is not None:
-            self._matrix[i, 1:] = reader.values["Real"]
-        else:
-            self._data[i] = (self._data["time"][i],) + reader.row()
+        for destination, source in self._copies:
+            destination[i] = source
         self._rows = i + 1
 
     def result(self) -> np.ndarray:

@@ -158,8 +158,8 @@ def compare(scenario: Scenario, controllers: Sequence[str] | None = None, folder
     try:
         for label in labels:
             outcome = run_controller(scenario, label, progress, recorders[label])
-            outcomes[label] = outcome
             write_results(outcome.data, folder, label)
+            outcomes[label] = outcome  # only once its files exist: else _save_partial keeps it
         data = {k: o.data for k, o in outcomes.items()}
         metrics = {k: o.metrics for k, o in outcomes.items()}
         figures = plots.plot_dofs(data, folder)

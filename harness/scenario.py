@@ -196,6 +196,7 @@ def from_data(data: dict[str, Any], name: str, source: str = "<data>", text: str
     record = data.get("record", list(DEFAULT_RECORD))
     if not _list_of(record, str) or not all("." in r for r in record):
         raise ScenarioError(f"{source}: record must be a list of 'component.variable' names")
+    _check_component_keys({k: _section(data, k, source) for k in ("road", "plant")}, controller, events, source)
     scenario = Scenario(
         name=name, description=str(data.get("description", "")), controllers=controllers,
         start_time=_number(data, "start_time", source, 0.0), stop_time=_number(data, "stop_time", source),
@@ -212,6 +213,36 @@ def from_data(data: dict[str, Any], name: str, source: str = "<data>", text: str
     if not 0.0 <= scenario.settle_time < scenario.stop_time - scenario.start_time:
         raise ScenarioError(f"{source}: settle_time = {scenario.settle_time} must be in [0, run length)")
     return scenario
+
+
+def _known_variables() -> dict[str, set[str]]:
+    """Settable variables (parameters and inputs) of each component role, from fullcar.interface;
+    the controller role takes any variable of any registered controller."""
+    from fullcar import interface
+
+    def settable(table):
+        return {v.name for v in table if v.causality in ("parameter", "input")}
+
+    controllers = set().union(*(settable(f()) for f in (
+        interface.controller_vars, interface.lqr_controller_vars,
+        interface.output_feedback_controller_vars, interface.skyhook_controller_vars)))
+    return {"road": settable(interface.road_vars()), "plant": settable(interface.plant_vars()),
+            "controller": controllers}
+
+
+def _check_component_keys(data: dict, controller: dict, events: list[Event], source: str) -> None:
+    known = _known_variables()
+    for section, values in (("road", data.get("road", {})), ("plant", data.get("plant", {})),
+                            ("controller", controller)):
+        bad = sorted(set(values) - known[section])
+        if bad:
+            raise ScenarioError(f"{source}: [{section}] unknown parameter(s) {', '.join(bad)}")
+    for i, ev in enumerate(events):
+        if ev.component not in known:
+            raise ScenarioError(f"{source}: events[{i}] component {ev.component!r} is not one of "
+                                f"{', '.join(known)}")
+        if ev.variable not in known[ev.component]:
+            raise ScenarioError(f"{source}: events[{i}] {ev.component} has no variable {ev.variable!r}")
 
 
 def _list_of(value: Any, kind: type) -> bool:

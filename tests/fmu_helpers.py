@@ -64,10 +64,23 @@ class OpenFmu:
         fmu.fmi2FreeInstance(fmu.component)
 
 
+_EXTRACTED: dict[tuple, str] = {}
+
+
+def _extracted(path: Path) -> str:
+    """One extraction per FMU file version: each extraction is another copy of the pythonfmu
+    library in the process, and many copies corrupt the heap at exit (docs/reliability.md)."""
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    if key not in _EXTRACTED:
+        _EXTRACTED[key] = extract(str(path))
+    return _EXTRACTED[key]
+
+
 def open_fmu(path: Path, instance: str = "instance", unzipdir: str | None = None) -> OpenFmu:
     """Instantiate ``path`` with logging on; log messages go to the returned object's ``log``."""
     md = read_model_description(str(path))
-    d = unzipdir or extract(str(path))
+    d = unzipdir or _extracted(Path(path))
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName=instance)
     opened = OpenFmu(fmu=fmu, md=md, vr={v.name: v.valueReference for v in md.modelVariables})

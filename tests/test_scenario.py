@@ -260,10 +260,21 @@ def test_passive_and_lqg_systems_differ_only_in_the_controller_fmu(fmus):
     assert system_for(s, "passive").component("plant").parameters["m"] == VehicleParams().m
 
 
-def test_parameter_the_fmu_lacks_is_refused_when_the_run_starts(tmp_path, fmus):
-    """Source: DESIGN.md Errors (component and variable in the message); the scenario layer does
-    not know FMU variables, the master checks them against the modelDescription before instantiating."""
-    s = load_scenario(_write(tmp_path, "stop_time = 0.2\n[plant]\nfoo = 1\n"))
+def test_parameter_the_fmu_lacks_is_refused_when_the_file_is_read(tmp_path, fmus):
+    """Source: the FMU contract (fullcar.interface variable tables, which the modelDescriptions are
+    written from): a key no FMU has is refused at load, naming the section, the key and the file."""
+    path = _write(tmp_path, "stop_time = 0.2\n[plant]\nfoo = 1\n")
+    with pytest.raises(ScenarioError, match=r"\[plant\] unknown parameter\(s\) foo") as info:
+        load_scenario(path)
+    assert str(path) in str(info.value)
+
+
+def test_parameter_the_fmu_lacks_is_refused_by_the_master(tmp_path, fmus):
+    """Source: DESIGN.md Errors: the master checks parameters against the modelDescription before
+    instantiating, naming component and variable (a Scenario built in code skips the file check)."""
+    from dataclasses import replace
+
+    s = replace(from_data({"stop_time": 0.2}, "code"), plant={"foo": 1})
     with pytest.raises(SystemStructureError, match=r"component 'plant', parameter 'foo'.*no variable 'foo'"):
         run_controller(s, "passive")
 

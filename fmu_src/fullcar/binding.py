@@ -90,7 +90,10 @@ class Binding:
     # -- logging -----------------------------------------------------------------
     def refuse(self, message: str) -> None:
         """Log ``message`` with status Error, so the host sees why the call failed."""
-        self.slave.log(f"{self.slave.instance_name}: {message}", self._error_status)
+        # the host's logger takes the message as a printf format: a '%' in a quoted value
+        # would make it read arguments that are not there (a crash with '%s%n')
+        text = f"{self.slave.instance_name}: {message}".replace("%", "%%")
+        self.slave.log(text, self._error_status)
 
     def _guard(self, what: str, fn: Callable[[], Any], fallback: Any = None) -> Any:
         try:
@@ -209,6 +212,13 @@ class Binding:
     # -- FMI calls ---------------------------------------------------------------
     def setup_experiment(self, start_time: float) -> None:
         """Remember the start time; the first step must begin there."""
+        if self.phase != "instantiated":
+            self.refuse(f"setupExperiment in phase {self.phase}: ignored (the FMU stays at t = {self.time!r})")
+            return
+        if not math.isfinite(start_time):
+            self.failure = f"setupExperiment with start time {start_time!r}: must be finite"
+            self.refuse(self.failure)
+            return
         self.time = float(start_time)
         self.core.start(self.time)
 
@@ -249,6 +259,11 @@ class Binding:
                 raise CallRefused(f"doStep with step size {step_size!r}: must be positive and finite")
             if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)) + 1e-6 * step_size:
                 raise CallRefused(f"doStep at t = {current_time!r} but the FMU is at t = {self.time!r}")
+            limit = self.core.max_step()
+            if step_size > limit:
+                # the work grows with the step (substeps, samples): refuse rather than hang
+                raise CallRefused(f"doStep with step size {step_size!r} s: longer than this FMU's "
+                                  f"limit {limit!r} s (10^6 internal steps); use shorter steps")
             self.core.step(self.time, step_size)
         except Exception as exc:
             self.refuse(f"doStep at t = {current_time!r}: {exc}")
@@ -261,20 +276,39 @@ class Binding:
         self.phase = "terminated"
 
     def get_state(self) -> dict:
-        """The whole internal state, JSON-serializable."""
+        """The whole internal state, JSON-serializable (before initialization too)."""
+        self.core.setup()
         return {"phase": self.phase, "time": self.time, "values": dict(self.core.values),
                 "core": self.core.get_state()}
 
     def set_state(self, state: dict) -> None:
-        """Restore what ``get_state`` returned."""
-        def restore() -> None:
-            self.core.values.update(state["values"])
+        """Restore what ``get_state`` returned; a state that does not fit changes nothing."""
+        try:
+            before = self.get_state()
+        except Exception:  # noqa: BLE001 - an instance whose model cannot be built has nothing to keep
+            before = None
+
+        def restore(snapshot: dict) -> None:
+            unknown = set(snapshot["values"]) - set(self.core.values)
+            if unknown or snapshot.get("phase") not in ("instantiated", "initialization", "stepping", "terminated"):
+                raise CallRefused(f"the state is not one of this FMU's (unknown variables {sorted(unknown)[:5]})")
+            self.core.values.update(snapshot["values"])
             self.core.setup()
-            self.core.set_state(state["core"])
-            self.phase = state["phase"]
-            self.time = float(state["time"])
+            self.core.set_state(snapshot["core"])
+            self.phase = snapshot["phase"]
+            self.time = float(snapshot["time"])
             self.refused.clear()
-        self._guard("setFMUstate", restore)
+
+        try:
+            restore(state)
+        except Exception as exc:  # noqa: BLE001 - nothing may propagate into pythonfmu
+            self.refuse(f"setFMUstate: {exc!r}; the instance keeps its previous state")
+            if before is not None:
+                try:
+                    restore(before)
+                except Exception as again:  # noqa: BLE001
+                    self.failure = f"setFMUstate failed and the previous state could not be restored: {again!r}"
+                    self.refuse(self.failure)
 
 
 def _picker(positions: list[int]) -> Callable[[list], list]:

@@ -95,6 +95,10 @@ class Core:
     def set_state(self, state: dict) -> None:
         pass
 
+    def max_step(self) -> float:
+        """Longest communication step this core accepts [s] (work grows with the step)."""
+        return math.inf
+
 
 def _slice_store(slots: list[tuple[Any, int]], names, stored: dict[str, Any]) -> Callable[[list], None]:
     """``store(values)``: ``values[k]`` into ``slots[k] = (list or array, index)`` and into ``stored``
@@ -123,6 +127,9 @@ class PlantCore(Core):
     """The vehicle: inputs z0i and ui held over each step, outputs of the contract."""
 
     variables = plant_vars()
+
+    def max_step(self) -> float:
+        return 1e6 * self.values["max_substep"]
 
     def __init__(self) -> None:
         super().__init__()
@@ -213,6 +220,9 @@ class SampledControllerCore(Core):
 
     def input_setter(self, names) -> Callable[[list], None]:
         return _slice_store([(self._y, self._sensor_index[n]) for n in names], names, self.values)
+
+    def max_step(self) -> float:
+        return 1e6 * self.values["sample_period"]
 
     def sample_count(self, t: float, h: float) -> int:
         """Sample instants in [t, t + h) (with a tolerance for rounding); advances the clock."""

@@ -73,6 +73,9 @@ class LqgSettings:
                 raise ParameterError(f"parameter {f.name} = {value!r} must be >= 0")
             if f.name not in ("q1", "q2", "q3") and value <= 0.0:
                 raise ParameterError(f"parameter {f.name} = {value!r} must be > 0")
+            if abs(value) > 1e12:
+                # beyond this the discretization overflows and the error would name something else
+                raise ParameterError(f"parameter {f.name} = {value!r} is implausibly large (> 1e12)")
 
     @property
     def road_intensity(self) -> float:

@@ -124,6 +124,8 @@ class FullCarModel:
             (zero if self.linear else c.damper2.tolist()), (1.0 / mass_diagonal(p))[:4].tolist()))
         object.__setattr__(self, "_corners", corners)
         object.__setattr__(self, "_inv_body", (1.0 / p.m, 1.0 / p.J6, 1.0 / p.J7))
+        # acc(q, dq, c, v, z0, u): q'' at (q + c dq, v), the integrator's hot path
+        object.__setattr__(self, "stage_acceleration", _stage_acceleration(corners, self._inv_body))
 
     def corner_forces(self, x, z0, u):
         """Suspension deflection, its rate, suspension force and tire force at each corner.
@@ -146,29 +148,11 @@ class FullCarModel:
     def acceleration_at(self, q, dq, c, v, z0, u) -> list[float]:
         """q'' (7 floats) at displacements ``q + c * dq`` and velocities ``v`` (sequences of 7).
 
-        The plant integrator's inner loop: a Runge-Kutta stage is evaluated without building
-        its displacement list first, and the force laws of eqs. (4)-(6) are written out with
-        the same operations in the same order as ``tire_force``, ``spring_force`` and
-        ``damper_force`` (so the results are the same) to save three calls per corner.
+        A Runge-Kutta stage is evaluated without building its displacement list. The
+        integrator calls ``self.stage_acceleration`` (the same function) directly, four times per
+        substep; see :func:`_stage_acceleration`.
         """
-        acc = []
-        heave = pitch = roll = 0.0
-        z5, z6, z7 = q[4] + c * dq[4], q[5] + c * dq[5], q[6] + c * dq[6]
-        w5, w6, w7 = v[4], v[5], v[6]
-        for (cx, cy, t1, t2, t3, s1, s3, d1, d2, inv_m), qi, dqi, wi, z0i, ui in zip(
-                self._corners, q, dq, v, z0, u):
-            zi = qi + c * dqi
-            zr = z5 + cx * z6 + cy * z7 - zi
-            vr = w5 + cx * w6 + cy * w7 - wi
-            fc = zr * (s1 + s3 * zr * zr) + vr * (d1 + d2 * abs(vr)) + ui
-            zt = zi - z0i
-            acc.append((fc - zt * (t1 + zt * (t2 - zt * t3))) * inv_m)
-            heave += fc
-            pitch += cx * fc
-            roll += cy * fc
-        im, ij6, ij7 = self._inv_body
-        acc += (-heave * im, -pitch * ij6, -roll * ij7)
-        return acc
+        return self.stage_acceleration(q, dq, c, v, z0, u)
 
     def acceleration_qv(self, q, v, z0, u) -> list[float]:
         """q'' (7 floats) for displacements q and velocities v (sequences of 7), road z0, forces u."""
@@ -184,11 +168,12 @@ class FullCarModel:
         One pass over the corners, with the same arithmetic as ``corner_forces`` and
         ``acceleration_list``.
         """
-        q, v = list(x[:N_DOF]), list(x[N_DOF:])
+        z5, z6, z7, w5, w6, w7 = x[4], x[5], x[6], x[11], x[12], x[13]
+        out = list(x)  # q, q'
         acc, zrs, vrs, fts = [], [], [], []
         heave = pitch = roll = 0.0
-        z5, z6, z7, w5, w6, w7 = q[4], q[5], q[6], v[4], v[5], v[6]
-        for (cx, cy, t1, t2, t3, s1, s3, d1, d2, inv_m), zi, wi, z0i, ui in zip(self._corners, q, v, z0, u):
+        for (cx, cy, t1, t2, t3, s1, s3, d1, d2, inv_m), zi, wi, z0i, ui in zip(
+                self._corners, x, x[N_DOF:], z0, u):
             zr = z5 + cx * z6 + cy * z7 - zi
             vr = w5 + cx * w6 + cy * w7 - wi
             fc = zr * (s1 + s3 * zr * zr) + vr * (d1 + d2 * abs(vr)) + ui
@@ -202,8 +187,12 @@ class FullCarModel:
             pitch += cx * fc
             roll += cy * fc
         im, ij6, ij7 = self._inv_body
-        acc += (-heave * im, -pitch * ij6, -roll * ij7)
-        return q + v + acc + zrs + vrs + fts
+        out += acc
+        out += (-heave * im, -pitch * ij6, -roll * ij7)
+        out += zrs
+        out += vrs
+        out += fts
+        return out
 
     def accelerations(self, x, z0, u) -> np.ndarray:
         """q'' (7 entries) for state x, road z0 and actuator forces u."""
@@ -212,3 +201,41 @@ class FullCarModel:
     def derivatives(self, x, z0, u) -> np.ndarray:
         """dx/dt (14 entries)."""
         return np.concatenate((np.asarray(x, dtype=float)[N_DOF:], self.accelerations(x, z0, u)))
+
+
+def _stage_acceleration(corners, inv_body):
+    """``acc(q, dq, c, v, z0, u)``: q'' at displacements q + c dq and velocities v.
+
+    The corner loop of ``FullCarModel.output_list`` written out for the four corners, with
+    the force laws of eqs. (4)-(6) inline: the same operations in the same order (so the same
+    results as ``tire_force``, ``spring_force``, ``damper_force`` and the loop), without the
+    loop's per-corner unpacking, which is a quarter of the cost of this hottest function.
+    """
+    (x1, y1, t11, t12, t13, s11, s13, d11, d12, m1), (x2, y2, t21, t22, t23, s21, s23, d21, d22, m2), \
+        (x3, y3, t31, t32, t33, s31, s33, d31, d32, m3), (x4, y4, t41, t42, t43, s41, s43, d41, d42, m4) = corners
+    im, ij6, ij7 = inv_body
+
+    def acc(q, dq, c, v, z0, u) -> list[float]:
+        z5, z6, z7 = q[4] + c * dq[4], q[5] + c * dq[5], q[6] + c * dq[6]
+        w5, w6, w7 = v[4], v[5], v[6]
+        z = q[0] + c * dq[0]  # corner 1: front left
+        zr, vr, zt = z5 + x1 * z6 + y1 * z7 - z, w5 + x1 * w6 + y1 * w7 - v[0], z - z0[0]
+        f1 = zr * (s11 + s13 * zr * zr) + vr * (d11 + d12 * abs(vr)) + u[0]
+        a1 = (f1 - zt * (t11 + zt * (t12 - zt * t13))) * m1
+        z = q[1] + c * dq[1]  # corner 2: front right
+        zr, vr, zt = z5 + x2 * z6 + y2 * z7 - z, w5 + x2 * w6 + y2 * w7 - v[1], z - z0[1]
+        f2 = zr * (s21 + s23 * zr * zr) + vr * (d21 + d22 * abs(vr)) + u[1]
+        a2 = (f2 - zt * (t21 + zt * (t22 - zt * t23))) * m2
+        z = q[2] + c * dq[2]  # corner 3: rear left
+        zr, vr, zt = z5 + x3 * z6 + y3 * z7 - z, w5 + x3 * w6 + y3 * w7 - v[2], z - z0[2]
+        f3 = zr * (s31 + s33 * zr * zr) + vr * (d31 + d32 * abs(vr)) + u[2]
+        a3 = (f3 - zt * (t31 + zt * (t32 - zt * t33))) * m3
+        z = q[3] + c * dq[3]  # corner 4: rear right
+        zr, vr, zt = z5 + x4 * z6 + y4 * z7 - z, w5 + x4 * w6 + y4 * w7 - v[3], z - z0[3]
+        f4 = zr * (s41 + s43 * zr * zr) + vr * (d41 + d42 * abs(vr)) + u[3]
+        a4 = (f4 - zt * (t41 + zt * (t42 - zt * t43))) * m4
+        # body: sums in the loop's order, from 0.0
+        return [a1, a2, a3, a4, -((((0.0 + f1) + f2) + f3) + f4) * im,
+                -((((0.0 + x1 * f1) + x2 * f2) + x3 * f3) + x4 * f4) * ij6,
+                -((((0.0 + y1 * f1) + y2 * f2) + y3 * f3) + y4 * f4) * ij7]
+    return acc

@@ -101,7 +101,7 @@ class Plant:
         n = max(1, math.ceil(dt / self.settings.max_substep - 1e-9))
         h = dt / n
         hh, h6 = 0.5 * h, h / 6.0
-        acc = self.model.acceleration_at  # acc(q, dq, c, v, ...): q'' at (q + c dq, v)
+        acc = self.model.stage_acceleration  # acc(q, dq, c, v, ...): q'' at (q + c dq, v)
         q, v = self._x[:N_DOF], self._x[N_DOF:]
         for _ in range(n):
             a1 = acc(q, q, 0.0, v, z0, u)

@@ -76,6 +76,9 @@ def _finite(name: str, value: object) -> float:
         raise ParameterError(f"road setting {name} = {value!r} is not a number") from None
     if not math.isfinite(x):
         raise ParameterError(f"road setting {name} = {value!r} is not finite")
+    if abs(x) > 1e12:
+        # beyond this the synthesis overflows and the error would not name the setting
+        raise ParameterError(f"road setting {name} = {value!r} is implausibly large (> 1e12)")
     return x
 
 

@@ -1,0 +1,362 @@
+"""The benchmark suite: runs every measurement in its own subprocess and writes the report.
+
+``python -m benchmarks [--quick] [--output docs/performance.md] [--json FILE] [--save-baseline]``
+
+``main(argv) -> int`` is the entry point (``fullcar bench`` calls it). ``--quick`` is a
+tiny configuration (short runs, one repeat) that checks the suite works; its numbers are
+not meaningful. ``--save-baseline`` stores this run's key numbers in
+``benchmarks/baseline.json``, which later reports show as "before".
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from .worker import MARKER, ROOT
+
+DEFAULT_OUTPUT = ROOT / "docs" / "performance.md"
+BASELINE = Path(__file__).resolve().parent / "baseline.json"
+
+
+@dataclass(frozen=True)
+class Config:
+    """How long and how often each benchmark runs."""
+
+    name: str
+    peer_stop: float  # [s] stop time of the tool comparison and the monolithic loop
+    peer_repeats: int  # subprocesses per tool (round robin over the tools)
+    inprocess_repeats: int  # repeats inside one process (monolithic, breakdown, scaling)
+    rtf_stop: float  # [s] the paper run
+    stop_times: tuple[float, ...]
+    variable_counts: tuple[int, ...]
+    intervals: tuple[float, ...]
+    series_stop: float  # [s] stop time of the variables and interval series
+    memory_stop_times: tuple[float, ...]
+    breakdown_stop: float
+    profile_stop: float
+    floor_calls: int
+    sweep_points: int = 0  # 0: the sweep benchmark is skipped
+    peer_tools: tuple[str, ...] = ("harness", "harness_norec", "libcosim", "libcosim_norec", "fmpy_ssp", "container")
+    sweep_stop: float = 2.0
+    timeout: float = 1800.0
+
+
+FULL = Config(name="full", peer_stop=5.0, peer_repeats=5, inprocess_repeats=3, rtf_stop=10.0,
+              stop_times=(1.0, 2.0, 4.0, 8.0), variable_counts=(0, 1, 7, 14, 27, 37, 41),
+              intervals=(1e-3, 2e-3, 5e-3, 1e-2, 5e-2), series_stop=2.0, memory_stop_times=(1.0, 2.0, 4.0, 8.0),
+              breakdown_stop=2.0, profile_stop=2.0, floor_calls=20000, sweep_points=8, sweep_stop=2.0)
+QUICK = Config(name="quick", peer_stop=0.2, peer_repeats=1, inprocess_repeats=1, rtf_stop=0.2,
+               stop_times=(0.05, 0.1, 0.2), variable_counts=(0, 7, 27), intervals=(1e-3, 1e-2), series_stop=0.1,
+               memory_stop_times=(0.05, 0.1, 0.2), breakdown_stop=0.1, profile_stop=0.1, floor_calls=300,
+               peer_tools=("harness", "libcosim", "fmpy_ssp", "container"), timeout=300.0)
+
+# Targets of issue 5 on this machine.
+TARGET_LIBCOSIM_RATIO = 3.0
+TARGET_MASTER_SHARE = 0.15
+TARGET_RTF = 15.0
+
+
+# Extra environment of every worker: run_suite points TMPDIR at its own temporary folder, so
+# what the workers and the tools extract there goes when the suite ends.
+_WORKER_ENV: dict[str, str] = {}
+
+
+class WorkerError(RuntimeError):
+    """A benchmark subprocess failed; the message holds the end of its stderr."""
+
+
+@dataclass
+class Measurement:
+    """One worker's JSON result plus the wall time the parent saw (interpreter start-up included)."""
+
+    result: dict[str, Any]
+    process_wall: float
+
+
+def run_worker(task: str, args: dict, timeout: float, log: Callable[[str], None],
+               env_overrides: dict[str, str] | None = None) -> Measurement:
+    """``python -m benchmarks.worker task args`` in the repository root."""
+    cmd = [sys.executable, "-m", "benchmarks.worker", task, json.dumps(args)]
+    env = {**os.environ, **_WORKER_ENV, **(env_overrides or {})}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    started = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
+    wall = time.perf_counter() - started
+    lines = [line for line in proc.stdout.splitlines() if line.startswith(MARKER)]
+    if proc.returncode != 0 or not lines:
+        raise WorkerError(f"benchmark task {task} failed (exit code {proc.returncode}):\n"
+                          + (proc.stderr.strip()[-3000:] or proc.stdout.strip()[-3000:]))
+    log(f"  {task} {json.dumps({k: v for k, v in args.items() if k not in ('record',)})[:100]}: {wall:.1f} s")
+    return Measurement(json.loads(lines[-1][len(MARKER):]), wall)
+
+
+# --------------------------------------------------------------------------------------
+# Inputs: the exported system and the container FMU
+# --------------------------------------------------------------------------------------
+
+
+def export_system(workdir: Path, controller: str = "lqg") -> Path:
+    """``harness.ssp.export_ssp`` of the paper scenario's system (FMUs inside)."""
+    from harness.run import system_for
+    from harness.scenario import load_scenario
+    from harness.ssp import export_ssp
+
+    return export_ssp(system_for(load_scenario("paper"), controller), workdir / f"paper-{controller}.ssp")
+
+
+def build_container(workdir: Path, controller: str = "lqg") -> Path:
+    """An fmu-manipulation-toolbox container FMU of road, plant and controller.
+
+    Built with the toolbox's Python API from the same system: each FMU embedded once, the
+    system's parameter values as start values (the toolbox reads an .ssp's connections but
+    not its parameter bindings), the connections as links and the scenario's recorded
+    variables as the container's outputs.
+    """
+    import logging
+
+    from fmu_manipulation_toolbox.assembly import AssemblyNode
+
+    from harness.run import system_for
+    from harness.scenario import load_scenario
+
+    logging.getLogger("fmu_manipulation_toolbox").setLevel(logging.ERROR)
+    sc = load_scenario("paper")
+    system = system_for(sc, controller)
+    folder = workdir / "container"
+    folder.mkdir(parents=True, exist_ok=True)
+    node = AssemblyNode(f"paper_{controller}.fmu", step_size=sc.step, auto_link=False, auto_input=False,
+                        auto_output=False)
+    names = {}
+    for comp in system.components:
+        file_name = f"{comp.name}_{Path(comp.fmu).name}"
+        shutil.copy(comp.fmu, folder / file_name)
+        names[comp.name] = file_name
+        node.add_fmu(file_name)
+        for key, value in comp.parameters.items():
+            node.add_start_value(file_name, key, value if isinstance(value, bool) else str(value))
+    for con in system.connections:
+        node.add_link(names[con.source], con.source_variable, names[con.target], con.target_variable)
+    for name in sc.record:
+        comp, var = name.split(".", 1)
+        node.add_output(names[comp], var, name.replace(".", "_"))
+    node.make_fmu(folder, fmi_version=2)
+    return folder / f"paper_{controller}.fmu"
+
+
+# --------------------------------------------------------------------------------------
+# The benchmarks
+# --------------------------------------------------------------------------------------
+
+
+def _record_list() -> list[str]:
+    from harness.scenario import load_scenario
+
+    return list(load_scenario("paper").record)
+
+
+def bench_peers(cfg: Config, workdir: Path, log) -> dict:
+    """Section 1: the same .ssp in our harness, libcosim, simulate_ssp and the container."""
+    ssp = export_system(workdir)
+    record = _record_list()
+    step = 1e-3
+    n_ns = round(cfg.peer_stop / step)
+    container_fmu, container_error = None, None
+    if "container" in cfg.peer_tools:
+        try:
+            container_fmu = build_container(workdir)
+        except Exception as exc:  # noqa: BLE001 - reported in the table
+            container_error = f"{type(exc).__name__}: {exc}"
+    tools: dict[str, tuple[str, dict]] = {
+        "harness": ("harness", {"ssp": str(ssp), "stop_time": cfg.peer_stop, "recording": True}),
+        "harness_norec": ("harness", {"ssp": str(ssp), "stop_time": cfg.peer_stop, "recording": False}),
+        "libcosim": ("libcosim", {"ssp": str(ssp), "step_ns": 1_000_000, "stop_ns": n_ns * 1_000_000,
+                                  "record": record}),
+        "libcosim_norec": ("libcosim", {"ssp": str(ssp), "step_ns": 1_000_000, "stop_ns": n_ns * 1_000_000}),
+        "fmpy_ssp": ("fmpy_ssp", {"ssp": str(ssp), "stop_time": cfg.peer_stop, "step": step}),
+    }
+    if container_fmu is not None:
+        tools["container"] = ("container", {"fmu": str(container_fmu), "stop_time": cfg.peer_stop, "step": step})
+    tools = {k: v for k, v in tools.items() if k in cfg.peer_tools}
+    runs: dict[str, list] = {k: [] for k in tools}
+    errors: dict[str, str] = {}
+    if container_error:
+        errors["container"] = container_error
+    for _ in range(cfg.peer_repeats):
+        for key, (task, args) in tools.items():
+            if key in errors:
+                continue
+            try:
+                m = run_worker(task, args, cfg.timeout, log)
+            except (WorkerError, subprocess.TimeoutExpired) as exc:
+                errors[key] = str(exc)
+                continue
+            runs[key].append({**m.result, "process_wall": m.process_wall})
+    return {"stop_time": cfg.peer_stop, "step": step, "steps": n_ns, "runs": runs, "errors": errors,
+            "record": record}
+
+
+def bench_monolithic(cfg: Config, workdir: Path, log) -> dict:
+    """Section 2: the same model code in a plain loop against the harness (both in-process, best of N)."""
+    import numpy as np
+
+    mono = run_worker("monolithic", {"stop_time": cfg.peer_stop, "repeats": cfg.inprocess_repeats,
+                                     "save": str(workdir / "mono.npy")}, cfg.timeout, log).result
+    harness = run_worker("harness_inprocess", {"stop_time": cfg.peer_stop, "repeats": cfg.inprocess_repeats,
+                                               "save": str(workdir / "harness.npy")}, cfg.timeout, log).result
+    mono_data = np.load(workdir / "mono.npy")
+    harness_data = np.load(workdir / "harness.npy")
+    diffs = {c: float(np.max(np.abs(harness_data[c].astype(float) - mono_data[:, i])))
+             for i, c in enumerate(mono["columns"])}
+    return {"stop_time": cfg.peer_stop, "monolithic": mono, "harness": harness,
+            "max_abs_difference": max(diffs.values()), "worst_column": max(diffs, key=diffs.get)}
+
+
+def bench_breakdown(cfg: Config, workdir: Path, log) -> dict:
+    """Section 3: instrumented run, pyinstrument profile and the pythonfmu per-call floor."""
+    out = {"breakdown": run_worker("breakdown", {"stop_time": cfg.breakdown_stop,
+                                                 "repeats": cfg.inprocess_repeats}, cfg.timeout, log).result}
+    out["profile"] = run_worker("profile", {"stop_time": cfg.profile_stop}, cfg.timeout, log).result
+    out["floor"] = run_worker("floor", {"calls": cfg.floor_calls}, cfg.timeout, log).result
+    out["model"] = run_worker("model", {"calls": cfg.floor_calls}, cfg.timeout, log).result
+    return out
+
+
+def bench_scaling(cfg: Config, workdir: Path, log) -> dict:
+    """Sections 4 and 5: real-time factor, cost against stop time, variables, interval; memory.
+
+    The real-time factor is measured as a user gets it (default environment) and with OpenBLAS
+    on one thread; the scaling series run with one OpenBLAS thread, so that the stalls after
+    the LQG design (section 4) do not blur their slopes.
+    """
+    r = cfg.inprocess_repeats
+    rtf = {"name": "rtf", "kind": "rtf", "values": ["passive", "lqg"], "stop_time": cfg.rtf_stop, "repeats": r}
+    out = {"rtf": run_worker("scaling", {"series": [rtf]}, cfg.timeout, log).result["rtf"]}
+    spec = {"series": [
+        dict(rtf, name="rtf_single_blas"),
+        {"name": "stop_time", "kind": "stop_time", "values": list(cfg.stop_times), "repeats": r},
+        {"name": "variables", "kind": "variables", "values": list(cfg.variable_counts),
+         "stop_time": cfg.series_stop, "repeats": r},
+        {"name": "interval", "kind": "interval", "values": list(cfg.intervals), "stop_time": cfg.series_stop,
+         "repeats": r},
+    ], "memory": {"stop_times": list(cfg.memory_stop_times)}}
+    out.update(run_worker("scaling", spec, cfg.timeout, log, env_overrides={"OPENBLAS_NUM_THREADS": "1"}).result)
+    return out
+
+
+def bench_sweep(cfg: Config, workdir: Path, log) -> dict:
+    """Sweep throughput with 1 and 2 Dask workers (only when harness.sweep exists)."""
+    import importlib.util
+
+    if importlib.util.find_spec("harness.sweep") is None:
+        return {"available": False, "reason": "harness.sweep does not exist"}
+    if not cfg.sweep_points:
+        return {"available": False, "reason": f"not run in the {cfg.name} configuration"}
+    out = run_worker("sweep", {"stop_time": cfg.sweep_stop, "points": cfg.sweep_points, "workers": [1, 2]},
+                     cfg.timeout, log).result
+    return {"available": True, **out}
+
+
+SECTIONS: tuple[tuple[str, Callable], ...] = (
+    ("peers", bench_peers),
+    ("monolithic", bench_monolithic),
+    ("breakdown", bench_breakdown),
+    ("scaling", bench_scaling),
+    ("sweep", bench_sweep),
+)
+
+
+# --------------------------------------------------------------------------------------
+# Machine and the entry point
+# --------------------------------------------------------------------------------------
+
+
+def machine() -> dict:
+    """What the numbers were measured on."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    versions = {}
+    for package in ("numpy", "scipy", "fmpy", "pythonfmu", "libcosimpy", "fmu_manipulation_toolbox", "pyinstrument"):
+        try:
+            versions[package] = version(package)
+        except PackageNotFoundError:
+            versions[package] = "not installed"
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "system": f"{platform.system()} {platform.release()}", "versions": versions,
+            "date": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+            "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None}
+
+
+def run_suite(cfg: Config, log: Callable[[str], None] = print, only: set[str] | None = None) -> dict:
+    """Every section in order; a failing section is recorded with its error, the rest still run."""
+    import build_fmu
+
+    build_fmu.build_all()
+    results: dict[str, Any] = {"config": asdict(cfg), "machine": machine()}
+    with tempfile.TemporaryDirectory(prefix="fullcar_bench_") as tmp:
+        workdir = Path(tmp)
+        (workdir / "tmp").mkdir()
+        _WORKER_ENV["TMPDIR"] = str(workdir / "tmp")
+        for name, fn in SECTIONS:
+            if only and name not in only:
+                continue
+            log(f"[{name}]")
+            started = time.perf_counter()
+            try:
+                results[name] = fn(cfg, workdir, log)
+            except (WorkerError, subprocess.TimeoutExpired, OSError) as exc:
+                results[name] = {"error": str(exc)}
+            results.setdefault("seconds", {})[name] = time.perf_counter() - started
+        _WORKER_ENV.pop("TMPDIR", None)
+    results["machine"]["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the suite and write the report; 0 when every section ran, 1 otherwise."""
+    from .report import key_numbers, render
+
+    parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="tiny configuration: checks the suite, not the speed")
+    parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT, help="markdown report (docs/performance.md)")
+    parser.add_argument("--json", type=Path, default=None, help="also write the raw results here")
+    parser.add_argument("--save-baseline", action="store_true",
+                        help=f"store this run's key numbers as the 'before' of later reports ({BASELINE.name})")
+    parser.add_argument("--only", action="append", choices=[n for n, _ in SECTIONS],
+                        help="run only this section (repeatable)")
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    cfg = QUICK if args.quick else FULL
+    log = (lambda _msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    results = run_suite(cfg, log, set(args.only) if args.only else None)
+    baseline = json.loads(BASELINE.read_text()) if BASELINE.is_file() else None
+    if args.save_baseline:
+        BASELINE.write_text(json.dumps({"machine": results["machine"], "config": cfg.name,
+                                        "numbers": key_numbers(results)}, indent=2) + "\n")
+        log(f"baseline written to {BASELINE}")
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(render(results, baseline))
+    log(f"report written to {args.output}")
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1, default=str) + "\n")
+    failed = [n for n, _ in SECTIONS if isinstance(results.get(n), dict) and "error" in results[n]]
+    return 1 if failed else 0
