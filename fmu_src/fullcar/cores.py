@@ -257,16 +257,10 @@ class ControllerCore(SampledControllerCore):
         _vehicle(self.values)
 
 
-class LqgCore(ControllerCore):
-    """Sampled LQG: at the first sample instant in a step, measure and compute u; hold it."""
+class _RuntimeOutputs:
+    """Outputs of a controller core whose ``runtime`` holds ``u`` and ``saturated_samples``."""
 
-    def __init__(self) -> None:
-        super().__init__()
-        self.runtime: LqgRuntime | None = None
-
-    def build(self) -> None:
-        # design errors (not observable, not stabilizing) propagate with their message
-        self.runtime = LqgRuntime(design_lqg(_vehicle(self.values), self.settings()))
+    runtime: Any
 
     def output(self, name: str) -> Any:
         if self.runtime is None:
@@ -278,8 +272,19 @@ class LqgCore(ControllerCore):
     def output_values(self) -> list:
         if self.runtime is None:
             self.setup()
-        runtime = self.runtime
-        return runtime.u.tolist() + [runtime.saturated_samples]  # u1..u4, saturated_samples
+        return self.runtime.u.tolist() + [self.runtime.saturated_samples]  # u1..u4, saturated_samples
+
+
+class LqgCore(_RuntimeOutputs, ControllerCore):
+    """Sampled LQG: at the first sample instant in a step, measure and compute u; hold it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.runtime: LqgRuntime | None = None
+
+    def build(self) -> None:
+        # design errors (not observable, not stabilizing) propagate with their message
+        self.runtime = LqgRuntime(design_lqg(_vehicle(self.values), self.settings()))
 
     def step(self, t: float, h: float) -> None:
         n = self.sample_count(t, h)
@@ -315,7 +320,7 @@ class PassiveCore(ControllerCore):
         self.sample_count(t, h)
 
 
-class SampledLawCore(ControllerCore):
+class SampledLawCore(_RuntimeOutputs, ControllerCore):
     """A memoryless sampled law (``fullcar.feedback.SampledLaw``): at the first sample instant
     in a step it reads the inputs and sets u, held until the next sample.
 
@@ -326,18 +331,6 @@ class SampledLawCore(ControllerCore):
     def __init__(self) -> None:
         super().__init__()
         self.runtime = None
-
-    def output(self, name: str) -> Any:
-        if self.runtime is None:
-            self.setup()
-        if name == "saturated_samples":
-            return self.runtime.saturated_samples
-        return float(self.runtime.u[int(name[1:]) - 1])
-
-    def output_values(self) -> list:
-        if self.runtime is None:
-            self.setup()
-        return self.runtime.u.tolist() + [self.runtime.saturated_samples]  # u1..u4, saturated_samples
 
     def step(self, t: float, h: float) -> None:
         if self.sample_count(t, h):
