@@ -1317,9 +1317,11 @@ def _catch_sigint(run: "_Run"):
         run.interrupted = True
 
     try:
-        return signal.signal(signal.SIGINT, handler)
+        previous = signal.signal(signal.SIGINT, handler)
     except ValueError:
         return None
+    # None means a handler installed outside Python: restore the default then
+    return signal.SIG_DFL if previous is None else previous
 
 
 class Master:
