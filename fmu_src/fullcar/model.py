@@ -145,28 +145,14 @@ class FullCarModel:
         fc = spring_force(zr, s1, s3) + damper_force(vr, d1, d2) + u[i]
         return zr, vr, fc, tire_force(x[i] - z0[i], t1, t2, t3)
 
-    def acceleration_at(self, q, dq, c, v, z0, u) -> list[float]:
-        """q'' (7 floats) at displacements ``q + c * dq`` and velocities ``v`` (sequences of 7).
-
-        A Runge-Kutta stage is evaluated without building its displacement list. The
-        integrator calls ``self.stage_acceleration`` (the same function) directly, four times per
-        substep; see :func:`_stage_acceleration`.
-        """
-        return self.stage_acceleration(q, dq, c, v, z0, u)
-
-    def acceleration_qv(self, q, v, z0, u) -> list[float]:
-        """q'' (7 floats) for displacements q and velocities v (sequences of 7), road z0, forces u."""
-        return self.acceleration_at(q, q, 0.0, v, z0, u)
-
     def acceleration_list(self, x, z0, u) -> list[float]:
         """q'' (7 floats) for state x (any sequence of 14 floats), road z0 and forces u."""
-        return self.acceleration_qv(x[:N_DOF], x[N_DOF:], z0, u)
+        return self.stage_acceleration(x[:N_DOF], x, 0.0, x[N_DOF:], z0, u)
 
     def output_list(self, x, z0, u) -> list[float]:
         """Every plant output in ``linear.OUTPUT_NAMES`` order (q, q', q'', zr, vr, Ft) as floats.
 
-        One pass over the corners, with the same arithmetic as ``corner_forces`` and
-        ``acceleration_list``.
+        One pass over the corners with the force laws of eqs. (4)-(6), as ``corner_forces``.
         """
         z5, z6, z7, w5, w6, w7 = x[4], x[5], x[6], x[11], x[12], x[13]
         out = list(x)  # q, q'
@@ -176,9 +162,8 @@ class FullCarModel:
                 self._corners, x, x[N_DOF:], z0, u):
             zr = z5 + cx * z6 + cy * z7 - zi
             vr = w5 + cx * w6 + cy * w7 - wi
-            fc = zr * (s1 + s3 * zr * zr) + vr * (d1 + d2 * abs(vr)) + ui
-            zt = zi - z0i
-            ft = zt * (t1 + zt * (t2 - zt * t3))
+            fc = spring_force(zr, s1, s3) + damper_force(vr, d1, d2) + ui
+            ft = tire_force(zi - z0i, t1, t2, t3)
             acc.append((fc - ft) * inv_m)
             zrs.append(zr)
             vrs.append(vr)
