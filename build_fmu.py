@@ -32,7 +32,9 @@ HASH_FILE = "resources/fullcar_build.txt"
 _ZIP_DATE = (2020, 1, 1, 0, 0, 0)
 
 # Host-side packages the bundled code imports (pythonfmu's requirements.txt convention).
-REQUIREMENTS = ("numpy>=1.26,<3", "scipy>=1.11,<2", "control>=0.10.1,<0.11")
+# threadpoolctl: the designs run with one BLAS thread, so their gains do not depend on the
+# host's thread settings (fullcar.threads); 3.5 is the first to find numpy's scipy-openblas.
+REQUIREMENTS = ("numpy>=1.26,<3", "scipy>=1.11,<2", "control>=0.10.1,<0.11", "threadpoolctl>=3.5,<4")
 
 
 @dataclass(frozen=True)

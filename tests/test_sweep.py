@@ -1,8 +1,6 @@
 """Sweeps on a Dask LocalCluster: rows land incrementally, failures are rows, --resume skips."""
 from __future__ import annotations
 
-import math
-
 import pytest
 
 from harness.errors import ScenarioError
@@ -39,7 +37,11 @@ def test_bad_sweep_files_are_refused():
 def test_sweep_on_local_cluster_with_failures_and_resume(tmp_path):
     """Source of truth: the same points run one by one in this process (run_controller). A point
     with a parameter the FMU refuses (max_substep = -1) is a failed row with the FMU's reason; the others match the
-    direct runs exactly; --resume runs nothing twice."""
+    direct runs bit for bit (the CSV holds repr(float)); --resume runs nothing twice.
+
+    Bit for bit although Dask's workers run with OPENBLAS_NUM_THREADS=1 and this process with one
+    BLAS thread per core: the controller designs with one BLAS thread in every process
+    (fullcar.threads), and nothing else in a run depends on the thread count."""
     sweep = small_sweep()
     out = tmp_path / "rows.csv"
     report = run_sweep(sweep, out, workers=2)
@@ -53,7 +55,7 @@ def test_sweep_on_local_cluster_with_failures_and_resume(tmp_path):
         else:
             direct = run_controller(sweep.base.with_overrides(point.assignments()), point.controller)
             assert row["status"] == "ok"
-            assert math.isclose(row["rms_z5"], direct.metrics["rms_z5"], rel_tol=1e-12)
+            assert row["rms_z5"] == direct.metrics["rms_z5"], (row["rms_z5"], direct.metrics["rms_z5"])
     again = run_sweep(sweep, out, workers=1, resume=True)
     assert (again.ok, again.failed, again.skipped) == (0, 0, 8)
     with pytest.raises(ScenarioError, match="--resume"):

@@ -11,7 +11,10 @@ the variable or the cause, and then:
 - a refused initialization (e.g. a controller design that is not stabilizing) makes
   every later ``fmi2DoStep`` return Discard with the reason;
 - a refused ``fmi2DoStep`` returns Discard and leaves the state at the start of the step;
-- a get or set on an unknown value reference is logged and ignored (NaN for a Real get).
+- a get or set on an unknown value reference is logged and ignored (NaN for a Real get);
+- a refused ``fmi2SetFMUstate`` (a state of another FMU, or content this FMU can never be in:
+  ``check_state``) keeps the instance as it was; bytes that are not a state deserialize to a
+  state that ``fmi2SetFMUstate`` refuses, naming why (``fullcar.fmu_state``).
 
 Fast paths. pythonfmu's own ``get_real``/``set_real`` call one Python getter or setter per
 variable; a master calls them every step. So a get that asks only for outputs of one type
@@ -29,6 +32,8 @@ import math
 from operator import itemgetter
 from typing import Any, Callable
 
+from . import fmu_state
+from .fmu_state import StateRefused
 from .interface import Var
 
 _FALLBACK = {"Real": float("nan"), "Integer": 0, "Boolean": False, "String": ""}
@@ -257,7 +262,8 @@ class Binding:
                 raise CallRefused(f"doStep in phase {self.phase} (initialization not finished)")
             if not (step_size > 0.0 and math.isfinite(step_size)):
                 raise CallRefused(f"doStep with step size {step_size!r}: must be positive and finite")
-            if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)) + 1e-6 * step_size:
+            # written so that a NaN on either side fails the test
+            if not abs(current_time - self.time) <= 1e-9 * max(1.0, abs(self.time)) + 1e-6 * step_size:
                 raise CallRefused(f"doStep at t = {current_time!r} but the FMU is at t = {self.time!r}")
             limit = self.core.max_step()
             if step_size > limit:
@@ -276,39 +282,108 @@ class Binding:
         self.phase = "terminated"
 
     def get_state(self) -> dict:
-        """The whole internal state, JSON-serializable (before initialization too)."""
+        """The whole internal state, JSON-serializable (before initialization too); see ``fullcar.fmu_state``."""
         self.core.setup()
-        return {"phase": self.phase, "time": self.time, "values": dict(self.core.values),
+        return {"format": fmu_state.FORMAT, "fmu": type(self.slave).__name__, "phase": self.phase,
+                "time": self.time, "start_time": self.core.start_time, "values": dict(self.core.values),
                 "core": self.core.get_state()}
 
+    def check_state(self, state: Any) -> None:
+        """Raise StateRefused unless ``state`` is a state this FMU could have been in.
+
+        The structure must be this FMU's (the keys, list lengths and kinds of its own current
+        state), every number finite, every value of the type and range of its variable, and the
+        clocks consistent (``time >= start_time``; each core checks its own, ``Core.check_state``).
+        """
+        if not isinstance(state, dict):
+            raise StateRefused(f"a state is an object, not {type(state).__name__}")
+        if fmu_state.REFUSED in state:
+            raise StateRefused(str(state[fmu_state.REFUSED]))
+        problem = fmu_state.key_problems("not a state of this FMU", state, fmu_state.KEYS)
+        if problem:
+            raise StateRefused(problem)
+        name = type(self.slave).__name__
+        if state["fmu"] != name:
+            raise StateRefused(f"fmu = {state['fmu']!r}: a state of another FMU, not of this {name}")
+        if state["format"] != fmu_state.FORMAT:
+            raise StateRefused(f"format = {state['format']!r}: this {name} reads format {fmu_state.FORMAT}")
+        if state["phase"] not in fmu_state.PHASES:
+            raise StateRefused(f"phase {state['phase']!r} is not one of {', '.join(fmu_state.PHASES)}")
+        time = fmu_state.real(state["time"], "time")
+        start = fmu_state.real(state["start_time"], "start_time")
+        if time < start:
+            raise StateRefused(f"time = {time!r} is before start_time = {start!r}")
+        if state["phase"] in ("instantiated", "initialization") and time != start:
+            raise StateRefused(f"phase {state['phase']} at time = {time!r}: nothing steps before "
+                               f"start_time = {start!r}")
+        values = state["values"]
+        if not isinstance(values, dict):
+            raise StateRefused(f"values is a {type(values).__name__}, expected an object")
+        problem = fmu_state.key_problems("values", values, self.core.values)
+        if problem:
+            raise StateRefused(problem)
+        for var in self.core.variables:
+            if var.name in values:
+                _check_state_value(var, values[var.name])
+        fmu_state.same_shape(state["core"], self.core.get_state(), "core")
+
     def set_state(self, state: dict) -> None:
-        """Restore what ``get_state`` returned; a state that does not fit changes nothing."""
+        """Restore what ``get_state`` returned; a state that is refused changes nothing."""
+        kept = (self.phase, self.time, self.failure, dict(self.core.values), self.core.start_time, dict(self.refused))
         try:
             before = self.get_state()
-        except Exception:  # noqa: BLE001 - an instance whose model cannot be built has nothing to keep
+        except Exception:  # noqa: BLE001 - an instance whose model cannot be built has no core state to keep
             before = None
 
         def restore(snapshot: dict) -> None:
-            unknown = set(snapshot["values"]) - set(self.core.values)
-            if unknown or snapshot.get("phase") not in ("instantiated", "initialization", "stepping", "terminated"):
-                raise CallRefused(f"the state is not one of this FMU's (unknown variables {sorted(unknown)[:5]})")
             self.core.values.update(snapshot["values"])
+            self.core.check()
             self.core.setup()
+            self.core.start(float(snapshot["start_time"]))
+            self.core.check_state(snapshot["core"], float(snapshot["time"]))
             self.core.set_state(snapshot["core"])
             self.phase = snapshot["phase"]
             self.time = float(snapshot["time"])
             self.refused.clear()
+            self.failure = None
 
         try:
+            self.check_state(state)
             restore(state)
+            return
         except Exception as exc:  # noqa: BLE001 - nothing may propagate into pythonfmu
-            self.refuse(f"setFMUstate: {exc!r}; the instance keeps its previous state")
+            reason = str(exc) if isinstance(exc, (StateRefused, CallRefused)) else repr(exc)
+            self.refuse(f"setFMUstate refused: {reason}; the instance keeps its previous state")
+        try:
+            self.core.values.clear()
+            self.core.values.update(kept[3])
             if before is not None:
-                try:
-                    restore(before)
-                except Exception as again:  # noqa: BLE001
-                    self.failure = f"setFMUstate failed and the previous state could not be restored: {again!r}"
-                    self.refuse(self.failure)
+                restore(before)
+            else:
+                self.core.start(kept[4])
+        except Exception as again:  # noqa: BLE001
+            self.failure = f"setFMUstate failed and the previous state could not be restored: {again!r}"
+            self.refuse(self.failure)
+            return
+        self.phase, self.time, self.failure = kept[0], kept[1], kept[2]
+        self.refused.clear()
+        self.refused.update(kept[5])
+
+
+def _check_state_value(var: Var, value: Any) -> None:
+    """A restored value must be what a set of that variable could have stored."""
+    if var.type == "Real":
+        x = fmu_state.real(value, f"values.{var.name}")
+        if (var.min is not None and x < var.min) or (var.max is not None and x > var.max):
+            raise StateRefused(f"values.{var.name} = {x!r} is outside its range [{var.min}, {var.max}]")
+    elif var.type == "Integer":
+        if isinstance(value, bool) or not isinstance(value, int) or not -2**31 <= value < 2**31:
+            raise StateRefused(f"values.{var.name} = {value!r} is not a 32-bit integer")
+    elif var.type == "Boolean":
+        if not isinstance(value, bool):
+            raise StateRefused(f"values.{var.name} = {value!r} is not a boolean")
+    elif not isinstance(value, str):
+        raise StateRefused(f"values.{var.name} = {value!r} is not a string")
 
 
 def _picker(positions: list[int]) -> Callable[[list], list]:
@@ -334,6 +409,11 @@ def attach(slave: Any, core: Any) -> Binding:
     slave.enter_initialization_mode = binding.enter_initialization_mode
     slave.exit_initialization_mode = binding.exit_initialization_mode
     slave.terminate = binding.terminate
-    slave._get_fmu_state = lambda: binding._guard("getFMUstate", binding.get_state, fallback={})
+    slave._get_fmu_state = lambda: binding._guard("getFMUstate", binding.get_state,
+                                                  fallback=fmu_state.refused("getFMUstate failed"))
     slave._set_fmu_state = binding.set_state
+    # pythonfmu calls these two on the class (not the instance); they must never raise
+    cls = type(slave)
+    cls._fmu_state_to_bytes = staticmethod(fmu_state.to_bytes)
+    cls._fmu_state_from_bytes = staticmethod(fmu_state.from_bytes)
     return binding

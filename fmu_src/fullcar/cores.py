@@ -14,11 +14,12 @@ import numpy as np
 
 from .design import SENSOR_NAMES, LqgRuntime, LqgSettings, design_lqg, design_lqr
 from .feedback import StaticGainRuntime, design_output_feedback
+from .fmu_state import StateRefused, count
 from .interface import (controller_vars, lqr_controller_vars, output_feedback_controller_vars, plant_vars,
                         road_vars, skyhook_controller_vars)
 from .linear import FORCE_INPUTS, OUTPUT_NAMES, ROAD_INPUTS, STATE_NAMES
 from .params import PARAMETER_NAMES, VehicleParams
-from .plant import Plant, PlantSettings
+from .plant import DIVERGENCE_LIMIT, Plant, PlantSettings
 from .road import RoadProfile, RoadSettings
 from .skyhook import SKYHOOK_INPUTS, SkyhookRuntime, SkyhookSettings
 
@@ -94,6 +95,10 @@ class Core:
 
     def set_state(self, state: dict) -> None:
         pass
+
+    def check_state(self, state: dict, time: float) -> None:
+        """Raise StateRefused if ``state`` (shaped like ``get_state()``'s, numbers finite) is not one
+        this core can be in at ``time``, with the parameters and start time already in place."""
 
     def max_step(self) -> float:
         """Longest communication step this core accepts [s] (work grows with the step)."""
@@ -188,6 +193,11 @@ class PlantCore(Core):
     def get_state(self) -> dict:
         return {"x": self.plant.state.tolist()}
 
+    def check_state(self, state: dict, time: float) -> None:
+        for i, x in enumerate(state["x"]):
+            if abs(x) > DIVERGENCE_LIMIT:
+                raise StateRefused(f"core.x[{i}] = {x!r} is beyond the plant's divergence limit {DIVERGENCE_LIMIT!r}")
+
     def set_state(self, state: dict) -> None:
         for n, (arr, i) in self._inputs.items():
             arr[i] = self.values[n]
@@ -235,6 +245,32 @@ class SampledControllerCore(Core):
 
     def get_state(self) -> dict:
         return {"next_sample": self.next_sample}
+
+    def samples_before(self, t: float) -> int:
+        """Index of the first sample instant at or after ``t`` (the clock's tolerance applied)."""
+        ts = self.values["sample_period"]
+        return max(0, int(math.floor((t - 1e-6 * ts - self.start_time) / ts)) + 1)
+
+    def check_state(self, state: dict, time: float) -> None:
+        j = count(state["next_sample"], "core.next_sample")
+        ts = self.values["sample_period"]
+        lo, hi = self.samples_before(time - 1e-6 * ts), self.samples_before(time + 1e-6 * ts)
+        if not lo <= j <= hi:
+            raise StateRefused(f"core.next_sample = {j} does not fit time = {time!r}: the sample clock "
+                               f"(period {ts!r} s from {self.start_time!r} s) is at {lo} there")
+        runtime = state.get("runtime")
+        if runtime is not None:
+            samples = count(runtime["samples"], "core.runtime.samples")
+            saturated = count(runtime["saturated_samples"], "core.runtime.saturated_samples")
+            if samples > j:
+                raise StateRefused(f"core.runtime.samples = {samples} exceeds the {j} sample instants so far")
+            if saturated > samples:
+                raise StateRefused(f"core.runtime.saturated_samples = {saturated} exceeds "
+                                   f"core.runtime.samples = {samples}")
+            u_max = self.values["u_max"]
+            for i, u in enumerate(runtime["u"]):
+                if abs(u) > u_max:
+                    raise StateRefused(f"core.runtime.u[{i}] = {u!r} exceeds u_max = {u_max!r}")
 
     def set_state(self, state: dict) -> None:
         for n, i in self._sensor_index.items():
@@ -428,6 +464,10 @@ class RoadCore(Core):
 
     def get_state(self) -> dict:
         return {"time": self.time}
+
+    def check_state(self, state: dict, time: float) -> None:
+        if not abs(state["time"] - time) <= 1e-9 * max(1.0, abs(time)):
+            raise StateRefused(f"core.time = {state['time']!r} differs from the FMU's time {time!r}")
 
     def set_state(self, state: dict) -> None:
         self.time = float(state["time"])

@@ -35,6 +35,7 @@ from .linear import linearize
 from .model import N_CORNER, N_DOF, N_STATE
 from .params import ParameterError, VehicleParams
 from .road import ISO8608_N0 as ISO_N0
+from .threads import single_threaded
 
 N_AUG = N_STATE + N_CORNER  # vehicle states plus one road state per wheel
 SENSOR_NAMES: tuple[str, ...] = ("zr1", "zr2", "zr3", "zr4", "acc5", "v6", "v7")
@@ -137,6 +138,7 @@ def _van_loan(F: np.ndarray, W: np.ndarray, tau: float) -> np.ndarray:
     return e[n:, n:].T @ e[:n, n:]
 
 
+@single_threaded
 def gramian_integral(F: np.ndarray, W: np.ndarray, T: float) -> np.ndarray:
     """integral over [0, T] of e^{F't} W e^{Ft} dt, accurate for any T.
 
@@ -156,6 +158,7 @@ def gramian_integral(F: np.ndarray, W: np.ndarray, T: float) -> np.ndarray:
     return 0.5 * (g + g.T)
 
 
+@single_threaded
 def zoh_cost(A: np.ndarray, B: np.ndarray, W: np.ndarray, T: float):
     """Exact discretization of x' = Ax + Bu (u held) and of the cost integral of [x;u]' W [x;u].
 
@@ -170,6 +173,7 @@ def zoh_cost(A: np.ndarray, B: np.ndarray, W: np.ndarray, T: float):
     return e[:n, :n], e[:n, n:], wd[:n, :n], wd[n:, n:], wd[:n, n:]
 
 
+@single_threaded
 def zoh_noise(A: np.ndarray, GWG: np.ndarray, T: float) -> np.ndarray:
     """Covariance over one period of the state driven by white noise of intensity GWG (Van Loan)."""
     return gramian_integral(A.T, GWG, T)
@@ -203,6 +207,7 @@ class LqgDesign:
         return (np.eye(N_AUG) - self.M @ self.model.C) @ self.P
 
 
+@single_threaded
 def observability_rank(A: np.ndarray, C: np.ndarray, rtol: float = 1e-9) -> int:
     """Dimension of the observable subspace by the PBH test, n minus the unobservable modes.
 
@@ -228,6 +233,7 @@ def _distinct(values: np.ndarray, tol: float = 1e-9) -> list[complex]:
     return out
 
 
+@single_threaded
 def design_lqg(p: VehicleParams, s: LqgSettings) -> LqgDesign:
     """Design the sampled LQG controller for vehicle ``p`` with settings ``s``.
 
@@ -278,6 +284,7 @@ def cost_weight(am: AugmentedModel) -> np.ndarray:
     return czd.T @ am.Qz @ czd
 
 
+@single_threaded
 def sampled_model(p: VehicleParams, s: LqgSettings) -> SampledModel:
     """Discretize the design model of vehicle ``p`` with settings ``s`` (Van Loan, exact ZOH).
 
@@ -316,6 +323,7 @@ def _sampled_model(p: VehicleParams, s: LqgSettings) -> SampledModel:
                         Vd=np.diag(np.square(sigma)))
 
 
+@single_threaded
 def lqr_gain(sm: SampledModel) -> tuple[np.ndarray, np.ndarray]:
     """Optimal full-state gain K (u = -K x) and its cost-to-go matrix S on the sampled model.
 
@@ -342,6 +350,7 @@ def lqr_gain(sm: SampledModel) -> tuple[np.ndarray, np.ndarray]:
     return K, S
 
 
+@single_threaded
 def kalman_gain(sm: SampledModel) -> tuple[np.ndarray, np.ndarray]:
     """Measurement-update gain M and a-priori error covariance P of the current estimator.
 
@@ -397,6 +406,7 @@ class LqrDesign:
         return float(np.trace(self.S @ self.sampled.Wd))
 
 
+@single_threaded
 def design_lqr(p: VehicleParams, s: LqgSettings) -> LqrDesign:
     """Design the sampled full-state LQR for vehicle ``p`` (the sensor noise settings are unused).
 
@@ -426,6 +436,7 @@ def design_lqr(p: VehicleParams, s: LqgSettings) -> LqrDesign:
     return LqrDesign(sampled=sm, K=K, S=S)
 
 
+@single_threaded
 def solve_dlyap(F: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """X with X = F X F' + Q (discrete Lyapunov equation), solved on the balanced F.
 

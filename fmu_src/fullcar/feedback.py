@@ -37,6 +37,7 @@ from scipy.optimize import minimize
 
 from .design import DesignError, LqgSettings, SampledModel, sampled_model, solve_dlyap
 from .params import VehicleParams
+from .threads import single_threaded
 
 
 @dataclass(frozen=True)
@@ -144,6 +145,7 @@ class OutputFeedbackResult:
     message: str
 
 
+@single_threaded
 def optimal_output_feedback(problem: OutputFeedbackProblem, K0: np.ndarray | None = None, *,
                             gtol: float = 1e-7, max_iterations: int = 2000) -> OutputFeedbackResult:
     """The static gain K minimizing the expected cost of u = -K y (a local minimum).
@@ -258,6 +260,7 @@ class OutputFeedbackDesign:
         return self.result.cost
 
 
+@single_threaded
 def design_output_feedback(p: VehicleParams, s: LqgSettings, sensor_noise: bool = True) -> OutputFeedbackDesign:
     """Design the optimal static output feedback for vehicle ``p`` with settings ``s``.
 

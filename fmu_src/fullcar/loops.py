@@ -39,6 +39,7 @@ from .model import N_CORNER, N_STATE
 from .params import VehicleParams
 from .road import RoadSettings, iso8608_psd
 from .skyhook import SKYHOOK_INPUTS, skyhook_gain
+from .threads import single_threaded
 
 # Performance outputs in the order of RmsValues' per-corner arrays.
 PERFORMANCE_NAMES: tuple[str, ...] = (
@@ -173,6 +174,7 @@ def _sensor_noise(loop: ClosedLoop, sensor_noise: bool) -> np.ndarray:
     return loop.sampled.Vd
 
 
+@single_threaded
 def covariance(loop: ClosedLoop, sensor_noise: bool = True) -> np.ndarray:
     """Stationary covariance of eta at the sample instants (discrete Lyapunov equation).
 
@@ -190,6 +192,7 @@ def covariance(loop: ClosedLoop, sensor_noise: bool = True) -> np.ndarray:
     return 0.5 * (X + X.T)
 
 
+@single_threaded
 def expected_cost(loop: ClosedLoop, sensor_noise: bool = True) -> float:
     """Expected cost per sample E[x'Qd x + 2 x'Nd u + u'Rd u] on the design model.
 
@@ -206,6 +209,7 @@ def expected_cost(loop: ClosedLoop, sensor_noise: bool = True) -> float:
     return float(np.sum(q * covariance(loop, sensor_noise)) + np.trace(loop.Uv.T @ sm.Rd @ loop.Uv @ Vd))
 
 
+@single_threaded
 def design_rms(loop: ClosedLoop, sensor_noise: bool = False) -> np.ndarray:
     """RMS of the performance outputs (PERFORMANCE_NAMES) at the sample instants, design road model."""
     Cp, Dpv = loop.performance_matrices()
@@ -259,6 +263,7 @@ def _road_operator(sm: SampledModel, omega: np.ndarray) -> np.ndarray:
     return W @ (factor[:, :, None] * WiBr[None])
 
 
+@single_threaded
 def frequency_response(loop: ClosedLoop, omega: np.ndarray) -> np.ndarray:
     """Sampled response of the performance outputs to a road sinusoid at each wheel: (n_w, 13, 4).
 
@@ -293,6 +298,7 @@ def frequency_response(loop: ClosedLoop, omega: np.ndarray) -> np.ndarray:
     return out
 
 
+@single_threaded
 def road_rms(loop: ClosedLoop, road: RoadSettings) -> np.ndarray:
     """Expected RMS of the performance outputs at the sample instants on a stochastic road.
 

@@ -42,6 +42,7 @@ from .loops import closed_loop, design_rms, lqg_controller, lqr_controller, road
 from .model import N_CORNER
 from .params import ParameterError, VehicleParams
 from .road import RoadSettings
+from .threads import single_threaded
 
 QUANTITIES: tuple[str, ...] = ("body_acceleration", "suspension_travel", "tire_deflection", "actuator_force")
 UNITS: tuple[str, ...] = ("m/s2", "m", "m", "N")
@@ -200,6 +201,7 @@ def _inputs(vehicle, settings):
     return (VehicleParams() if vehicle is None else vehicle), (LqgSettings() if settings is None else settings)
 
 
+@single_threaded
 def rms_of_weights(weights: Weights | None = None, vehicle: VehicleParams | None = None,
                    settings: LqgSettings | None = None, *, controller: str = "lqg",
                    road: RoadSettings | None = None) -> RmsValues:
@@ -290,6 +292,7 @@ class WeightsResult:
         return "\n".join(lines)
 
 
+@single_threaded
 def weights_for_limits(limits: RmsLimits, vehicle: VehicleParams | None = None,
                        settings: LqgSettings | None = None, *, controller: str = "lqg",
                        road: RoadSettings | None = None, tolerance: float = 1e-2,

@@ -118,7 +118,8 @@ def test_road_bump_matches_fmpy(host, fmus, unzipped, env):
 
 def test_lqg_designs_and_steps_inside_the_c_host(host, fmus, unzipped, env):
     """The LQG design (scipy/control) runs during initialization in the C host; zero sensors
-    give zero force, constant sensors the same forces as in FMPy."""
+    give zero force, constant sensors the same forces as in FMPy, bit for bit: the design runs
+    with one BLAS thread in both processes (fullcar.threads), so it is the same computation."""
     fmu, folder = fmus["LqgController"], unzipped["LqgController"]
     zero = c_host.run_host(host, fmu, folder, inputs={s: 0.0 for s in SENSORS},
                            outputs=c_host.CONTROL_OUTPUTS, stop=0.2, env=env)
@@ -128,7 +129,7 @@ def test_lqg_designs_and_steps_inside_the_c_host(host, fmus, unzipped, env):
     run = c_host.run_host(host, fmu, folder, env=env, **kw)
     assert run.ok, run.describe()
     ref, _ = fmpy_run(fmu, folder, **kw)
-    assert_same(run.values, ref)
+    assert_same(run.values, ref, tol=0.0)
     assert np.max(np.abs(run.values["u1"])) > 1.0
 
 

@@ -122,7 +122,9 @@ def test_libcosim_agrees_with_our_jacobi_sample_by_sample(case, ours_jacobi, our
 def test_libcosim_is_bit_identical_on_an_exact_time_grid(exact_case, ours_exact, work):
     """Peer tool: libcosim. With h = 2**-9 s = 1953125 ns both masters give the FMUs the same
     times and step sizes, and every sample of every variable is equal bit for bit: nothing
-    but time rounding separates libcosim's fixed-step algorithm from our Jacobi."""
+    but time rounding separates libcosim's fixed-step algorithm from our Jacobi. (libcosim calls
+    the controller from its own threads; its design is the same because it runs with one BLAS
+    thread whatever the calling thread and the host's settings, fullcar.threads.)"""
     scenario, system = exact_case
     data = peers.run_libcosim(system, scenario, work / "libcosim").data
     assert np.array_equal(data["time"], ours_exact["time"])
