@@ -1,7 +1,7 @@
-"""Performance benchmarks of the fullcar co-simulation (issue 5).
+"""Performance benchmarks of the fullcar co-simulation.
 
-``python -m benchmarks [--quick]`` (later ``fullcar bench``) measures, side by side on one
-machine, and writes ``docs/performance.md``:
+``python -m benchmarks [--quick]`` (``fullcar bench``) measures, side by side on one machine,
+and writes ``artifacts/bench/performance.md`` (``docs/performance.md`` with ``--write-docs``):
 
 1. our harness against OSP libcosim, FMPy's ``simulate_ssp`` and an fmu-manipulation-toolbox
    container FMU run by ``fmpy.simulate_fmu``, on the same exported ``.ssp`` system;

@@ -1,4 +1,4 @@
-"""``python -m benchmarks [--quick]``: run the suite, write docs/performance.md."""
+"""``python -m benchmarks [--quick] [--out DIR] [--write-docs] ...``: run the suite, write the report."""
 import sys
 
 from .suite import main

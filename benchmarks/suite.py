@@ -1,11 +1,14 @@
 """The benchmark suite: runs every measurement in its own subprocess and writes the report.
 
-``python -m benchmarks [--quick] [--output docs/performance.md] [--json FILE] [--save-baseline]``
+``python -m benchmarks [--quick] [--only SECTION] [--out DIR] [--write-docs] [--json FILE] [--save-baseline]``
 
-``main(argv) -> int`` is the entry point (``fullcar bench`` calls it). ``--quick`` is a
-tiny configuration (short runs, one repeat) that checks the suite works; its numbers are
-not meaningful. ``--save-baseline`` stores this run's key numbers in
-``benchmarks/baseline.json``, which later reports show as "before".
+:func:`run_bench` (settings: :class:`BenchSettings`) is the entry point; ``fullcar bench``
+and :func:`main` call it. The report goes to ``artifacts/bench/performance.md`` unless
+``--out`` or ``--write-docs`` (the committed ``docs/performance.md``, full runs only) say
+otherwise. ``--quick`` is a tiny configuration (short runs, one repeat) that checks the
+suite works; its numbers are not meaningful. ``--save-baseline`` (full runs only) stores this
+run's key numbers and the machine they were measured on in ``benchmarks/baseline.json``,
+which later reports show as "before".
 """
 from __future__ import annotations
 
@@ -14,20 +17,20 @@ import datetime as _dt
 import json
 import os
 import platform
-import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from .worker import MARKER, ROOT
+from harness.verify.output import OutputRequestError, check_sections, output_folder, scrub_machine_paths
 
-DEFAULT_OUTPUT = ROOT / "docs" / "performance.md"
+from .common import MARKER, ROOT
+
 BASELINE = Path(__file__).resolve().parent / "baseline.json"
+REPORT = "performance.md"
 
 
 @dataclass(frozen=True)
@@ -61,12 +64,6 @@ QUICK = Config(name="quick", peer_stop=0.2, peer_repeats=1, inprocess_repeats=1,
                stop_times=(0.05, 0.1, 0.2), variable_counts=(0, 7, 27), intervals=(1e-3, 1e-2), series_stop=0.1,
                memory_stop_times=(0.05, 0.1, 0.2), breakdown_stop=0.1, profile_stop=0.1, floor_calls=300,
                peer_tools=("harness", "libcosim", "fmpy_ssp", "container"), timeout=300.0)
-
-# Targets of issue 5 on this machine.
-TARGET_LIBCOSIM_RATIO = 3.0
-TARGET_MASTER_SHARE = 0.15
-TARGET_RTF = 15.0
-
 
 # Extra environment of every worker: run_suite points TMPDIR at its own temporary folder, so
 # what the workers and the tools extract there goes when the suite ends.
@@ -119,40 +116,18 @@ def export_system(workdir: Path, controller: str = "lqg") -> Path:
 def build_container(workdir: Path, controller: str = "lqg") -> Path:
     """An fmu-manipulation-toolbox container FMU of road, plant and controller.
 
-    Built with the toolbox's Python API from the same system: each FMU embedded once, the
-    system's parameter values as start values (the toolbox reads an .ssp's connections but
-    not its parameter bindings), the connections as links and the scenario's recorded
-    variables as the container's outputs.
+    Built as the verification builds its container (:func:`harness.verify.peers.build_container`):
+    each FMU embedded once, the system's parameter values as start values, the connections
+    as links and the scenario's recorded variables as the container's outputs.
     """
-    import logging
-
-    from fmu_manipulation_toolbox.assembly import AssemblyNode
-
     from harness.run import system_for
     from harness.scenario import load_scenario
+    from harness.verify.peers import build_container as build_peer_container
 
-    logging.getLogger("fmu_manipulation_toolbox").setLevel(logging.ERROR)
     sc = load_scenario("paper")
     system = system_for(sc, controller)
-    folder = workdir / "container"
-    folder.mkdir(parents=True, exist_ok=True)
-    node = AssemblyNode(f"paper_{controller}.fmu", step_size=sc.step, auto_link=False, auto_input=False,
-                        auto_output=False)
-    names = {}
-    for comp in system.components:
-        file_name = f"{comp.name}_{Path(comp.fmu).name}"
-        shutil.copy(comp.fmu, folder / file_name)
-        names[comp.name] = file_name
-        node.add_fmu(file_name)
-        for key, value in comp.parameters.items():
-            node.add_start_value(file_name, key, value if isinstance(value, bool) else str(value))
-    for con in system.connections:
-        node.add_link(names[con.source], con.source_variable, names[con.target], con.target_variable)
-    for name in sc.record:
-        comp, var = name.split(".", 1)
-        node.add_output(names[comp], var, name.replace(".", "_"))
-    node.make_fmu(folder, fmi_version=2)
-    return folder / f"paper_{controller}.fmu"
+    return build_peer_container(system, workdir / "container" / f"paper_{controller}.fmu", sc.step,
+                                variables=list(sc.record))
 
 
 # --------------------------------------------------------------------------------------
@@ -311,7 +286,11 @@ def run_suite(cfg: Config, log: Callable[[str], None] = print, only: set[str] | 
     import build_fmu
 
     build_fmu.build_all()
-    results: dict[str, Any] = {"config": asdict(cfg), "machine": machine()}
+    from harness.scenario import load_scenario
+
+    paper = load_scenario("paper")
+    results: dict[str, Any] = {"config": asdict(cfg), "machine": machine(),
+                               "scenario": {"name": "paper", "record": len(paper.record), "step": paper.step}}
     with tempfile.TemporaryDirectory(prefix="fullcar_bench_") as tmp:
         workdir = Path(tmp)
         (workdir / "tmp").mkdir()
@@ -331,32 +310,87 @@ def run_suite(cfg: Config, log: Callable[[str], None] = print, only: set[str] | 
     return results
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the suite and write the report; 0 when every section ran, 1 otherwise."""
+SECTION_NAMES: tuple[str, ...] = tuple(name for name, _ in SECTIONS)
+
+
+@dataclass(frozen=True)
+class BenchSettings:
+    """What ``fullcar bench`` runs and where it writes.
+
+    ``quick``: the tiny configuration. ``only``: section names (None: all). ``out``: output
+    folder (default ``artifacts/bench/``). ``write_docs``: write ``docs/performance.md``
+    instead (full runs only). ``json``: also write the raw results there.
+    ``save_baseline``: store this run's key numbers as the baseline (full runs only).
+    """
+
+    quick: bool = False
+    only: tuple[str, ...] | None = None
+    out: Path | None = None
+    write_docs: bool = False
+    json: Path | None = None
+    save_baseline: bool = False
+    quiet: bool = False
+
+    def config(self) -> Config:
+        return QUICK if self.quick else FULL
+
+    def sections(self) -> tuple[str, ...]:
+        """The sections to run (OutputRequestError for an unknown name)."""
+        chosen = set(check_sections(self.only, SECTION_NAMES))
+        return tuple(n for n in SECTION_NAMES if n in chosen)
+
+    def folder(self) -> Path:
+        """The report's folder (OutputRequestError for a reduced run with ``write_docs`` or ``save_baseline``)."""
+        reduced = (["--quick"] if self.quick else []) + (["--only"] if self.only is not None else [])
+        if self.save_baseline and reduced:
+            raise OutputRequestError(f"--save-baseline stores the numbers of a full run only; drop {' and '.join(reduced)}")
+        return output_folder("bench", self.out, self.write_docs, reduced)
+
+
+def run_bench(settings: BenchSettings = BenchSettings()) -> int:
+    """Run the suite and write the report; 0 when every section ran, 1 otherwise.
+
+    The settings are checked (:class:`OutputRequestError`) before anything runs.
+    """
     from .report import key_numbers, render
 
-    parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="tiny configuration: checks the suite, not the speed")
-    parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT, help="markdown report (docs/performance.md)")
-    parser.add_argument("--json", type=Path, default=None, help="also write the raw results here")
-    parser.add_argument("--save-baseline", action="store_true",
-                        help=f"store this run's key numbers as the 'before' of later reports ({BASELINE.name})")
-    parser.add_argument("--only", action="append", choices=[n for n, _ in SECTIONS],
-                        help="run only this section (repeatable)")
-    parser.add_argument("--quiet", action="store_true")
-    args = parser.parse_args(argv)
-    cfg = QUICK if args.quick else FULL
-    log = (lambda _msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
-    results = run_suite(cfg, log, set(args.only) if args.only else None)
+    sections, folder = settings.sections(), settings.folder()
+    cfg = settings.config()
+    log = (lambda _msg: None) if settings.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    results = run_suite(cfg, log, set(sections))
     baseline = json.loads(BASELINE.read_text()) if BASELINE.is_file() else None
-    if args.save_baseline:
+    if settings.save_baseline:
         BASELINE.write_text(json.dumps({"machine": results["machine"], "config": cfg.name,
                                         "numbers": key_numbers(results)}, indent=2) + "\n")
         log(f"baseline written to {BASELINE}")
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(render(results, baseline))
-    log(f"report written to {args.output}")
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=1, default=str) + "\n")
-    failed = [n for n, _ in SECTIONS if isinstance(results.get(n), dict) and "error" in results[n]]
+    folder.mkdir(parents=True, exist_ok=True)
+    report = folder / REPORT
+    report.write_text(scrub_machine_paths(render(results, baseline)))
+    log(f"report written to {report}")
+    if settings.json:
+        Path(settings.json).write_text(json.dumps(results, indent=1, default=str) + "\n")
+    failed = [n for n in sections if isinstance(results.get(n), dict) and "error" in results[n]]
     return 1 if failed else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m benchmarks``: parse the options, run :func:`run_bench`; 2 for a refused request."""
+    parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="tiny configuration: checks the suite, not the speed")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default artifacts/bench/)")
+    parser.add_argument("--write-docs", action="store_true", help="rewrite docs/performance.md (full runs only)")
+    parser.add_argument("--json", type=Path, default=None, help="also write the raw results here")
+    parser.add_argument("--save-baseline", action="store_true",
+                        help=f"store this run's key numbers as the 'before' of later reports ({BASELINE.name})")
+    parser.add_argument("--only", action="append", help=f"run only this section (repeatable): {', '.join(SECTION_NAMES)}")
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    settings = BenchSettings(quick=args.quick, only=tuple(args.only) if args.only else None, out=args.out,
+                             write_docs=args.write_docs, json=args.json, save_baseline=args.save_baseline,
+                             quiet=args.quiet)
+    try:
+        settings.sections(), settings.folder()
+    except OutputRequestError as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    return run_bench(settings)

@@ -36,7 +36,7 @@ Public API
 ``unzip(fmu, dest)``                    unzip an FMU, returns the folder
 ``run_host(host, fmu, unzipped, ...)``  run one FMU in the C host, returns a :class:`HostRun`
 ``run_fmpy(fmu, unzipped, ...)``        the same sequence through FMPy, returns (time, values)
-``make_section(figures_dir, quick)``    runs everything, returns the markdown
+``make_section(figures_dir, quick)``    runs everything (:mod:`.c_host_study`), returns the markdown
 """
 from __future__ import annotations
 
@@ -47,7 +47,6 @@ import site
 import subprocess
 import sys
 import sysconfig
-import tempfile
 import time as _time
 import zipfile
 from ctypes import byref
@@ -130,9 +129,9 @@ def python_env(base: Mapping[str, str] | None = None, *, preload: bool = True) -
     return env
 
 
-def recipe() -> str:
-    """The shell commands that set up a C host's environment, for this machine's Python."""
-    py = shlex.quote(sys.executable)
+def recipe(python: str | None = None) -> str:
+    """The shell commands that set up a C host's environment, for ``python`` (default: this interpreter)."""
+    py = shlex.quote(python or sys.executable)
     return "\n".join([
         f"PY={py}   # the Python that has numpy, scipy, control (a venv's python is fine)",
         'export LD_PRELOAD="$($PY -c \'import sysconfig as s, os; '
@@ -370,259 +369,8 @@ def agreement(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray]) -> tuple
     return diff, same, total, scale
 
 
-# ---- the cases compared ---------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Case:
-    """One FMU run compared between the C host and FMPy."""
-
-    label: str
-    fmu: str
-    outputs: tuple[str, ...]
-    params: tuple[tuple[str, object], ...] = ()
-    inputs: tuple[tuple[str, object], ...] = ()
-    stop: float = 1.0
-    step: float = 1e-3
-
-
-CASES: tuple[Case, ...] = (
-    Case("plant, road 0.01 m on all wheels", "VehiclePlant", tuple(PLANT_OUTPUTS) + ("Ft1",),
-         params=(("m", 1600.0), ("linear", False)),
-         inputs=tuple((f"z0{i}", 0.01) for i in range(1, 5)) + tuple((f"u{i}", 0.0) for i in range(1, 5))),
-    Case("road, profile bump", "RoadInput", tuple(ROAD_OUTPUTS), params=(("profile", "bump"), ("seed", 3))),
-    Case("LQG controller, zero inputs", "LqgController", tuple(CONTROL_OUTPUTS),
-         inputs=tuple((s, 0.0) for s in SENSORS)),
-    Case("LQG controller, constant sensors", "LqgController", tuple(CONTROL_OUTPUTS),
-         inputs=(("zr1", 0.002), ("zr2", -0.001), ("zr3", 0.001), ("zr4", 0.0), ("acc5", 0.3),
-                 ("v6", 0.01), ("v7", -0.02))),
-    Case("passive controller, constant sensors", "PassiveController", tuple(CONTROL_OUTPUTS),
-         inputs=(("zr1", 0.002), ("zr2", -0.001), ("zr3", 0.001), ("zr4", 0.0), ("acc5", 0.3),
-                 ("v6", 0.01), ("v7", -0.02))),
-)
-
-
-def compare_case(case: Case, host: Path, fmus: Mapping[str, Path], unzipped: Mapping[str, Path],
-                 env: Mapping[str, str]) -> dict:
-    """Run ``case`` in the C host and in FMPy; the numbers for the section's table."""
-    fmu, folder = fmus[case.fmu], unzipped[case.fmu]
-    kw = dict(params=dict(case.params), inputs=dict(case.inputs), outputs=list(case.outputs),
-              stop=case.stop, step=case.step)
-    run = run_host(host, fmu, folder, env=env, **kw)
-    if not run.ok:
-        raise CHostError(f"C host failed on {case.label}: {run.describe()}")
-    t0 = _time.perf_counter()
-    times, ref = run_fmpy(fmu, folder, **kw)
-    fmpy_seconds = _time.perf_counter() - t0
-    diff, same, total, scale = agreement(run.values, ref)
-    return dict(case=case, run=run, diff=diff, same=same, total=total, scale=scale,
-                time_diff=float(np.max(np.abs(run.time - times))), fmpy_seconds=fmpy_seconds,
-                host=run.values, ref=ref)
-
-
-# ---- the section ----------------------------------------------------------------------------
-
-def _first_error(text: str, *needles: str) -> str:
-    lines = [ln for ln in text.splitlines() if ln.strip()]
-    for needle in needles:
-        for ln in lines:
-            if needle in ln:
-                return ln.strip()
-    return lines[-1].strip() if lines else "(no output)"
-
-
-def _needed(binary: Path) -> list[str]:
-    if shutil.which("readelf") is None:
-        return []
-    out = subprocess.run(["readelf", "-d", str(binary)], capture_output=True, text=True).stdout
-    return [ln.split("[", 1)[1].rstrip("]") for ln in out.splitlines() if "(NEEDED)" in ln]
-
-
-def _exit_trials(host: Path, fmu: Path, folder: Path, env: Mapping[str, str], n: int,
-                 extra: Sequence[str]) -> tuple[int, list[int]]:
-    codes = [run_host(host, fmu, folder, outputs=["z1"], stop=0.002, env=env, extra=extra).returncode
-             for _ in range(n)]
-    return sum(c != 0 for c in codes), codes
-
-
 def make_section(figures_dir: Path, quick: bool = False) -> str:
     """Compile the C host, run the four FMUs in it and against FMPy; return the markdown."""
-    import build_fmu
+    from .c_host_report import make_section as _make_section
 
-    fmus = {p.stem: p for p in build_fmu.build_all()}
-    work = Path(tempfile.mkdtemp(prefix="fullcar_c_host_"))
-    try:
-        return _section(work, fmus, quick)
-    finally:
-        shutil.rmtree(work, ignore_errors=True)
-
-
-def _section(work: Path, fmus: Mapping[str, Path], quick: bool) -> str:
-    snap = work / "fmus"
-    snap.mkdir()
-    fmus = {name: Path(shutil.copy2(path, snap / path.name)) for name, path in fmus.items()}
-    t_build = _time.perf_counter()
-    host = compile_host(work)
-    build_seconds = _time.perf_counter() - t_build
-    unzipped = {name: unzip(path, work / "unzipped") for name, path in fmus.items()}
-    env = python_env()
-    plant, plant_dir = fmus["VehiclePlant"], unzipped["VehiclePlant"]
-    short = dict(outputs=["z1"], stop=0.002)
-
-    # what goes wrong without the recipe
-    bare = run_host(host, plant, plant_dir, env=python_env(preload=False), **short)
-    linked_plain = compile_host(work, "host_as_needed", link_python="as-needed")
-    linked = compile_host(work, "host_linked", link_python="no-as-needed")
-    run_plain_link = run_host(linked_plain, plant, plant_dir, env=python_env(preload=False), **short)
-    run_linked = run_host(linked, plant, plant_dir, env=python_env(preload=False), **short)
-    run_dlopen = run_host(host, plant, plant_dir, env=python_env(preload=False),
-                          extra=["-P", str(libpython())], **short)
-    wrong_home = dict(env, PYTHONHOME="/nonexistent-python-home")
-    run_wrong_home = run_host(host, plant, plant_dir, env=wrong_home, **short)
-    system_path = {k: v for k, v in env.items() if k not in ("PYTHONHOME", "PYTHONPATH")}
-    system_path["PATH"] = "/usr/bin:/bin"
-    run_system_path = run_host(host, plant, plant_dir, env=system_path, **short)
-    venv = work / "venv"
-    venv_made = subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)],
-                               capture_output=True, text=True).returncode == 0
-    if venv_made:
-        in_venv = {k: v for k, v in env.items() if k not in ("PYTHONHOME", "PYTHONPATH")}
-        in_venv["PATH"] = f"{venv / 'bin'}{os.pathsep}{os.environ.get('PATH', '')}"
-        in_venv["VIRTUAL_ENV"] = str(venv)
-        run_venv = run_host(host, plant, plant_dir, env=in_venv, **short)
-        run_venv_fixed = run_host(host, plant, plant_dir, env=dict(in_venv, PYTHONHOME=env["PYTHONHOME"],
-                                                                   PYTHONPATH=env["PYTHONPATH"]), **short)
-
-    # agreement with FMPy
-    results = [compare_case(case, host, fmus, unzipped, env) for case in CASES]
-
-    # ending the process: _exit (default) against exit() with and without dlclose
-    trials = 4 if quick else 12
-    crash_exit, codes_exit = _exit_trials(host, plant, plant_dir, env, trials, ["-e"])
-    crash_dlclose, codes_dlclose = _exit_trials(host, plant, plant_dir, env, trials, ["-c", "-e"])
-    crash_default, codes_default = _exit_trials(host, plant, plant_dir, env, trials, [])
-    dlclose_run = run_host(host, plant, plant_dir, env=env, extra=["-c"], **short)
-    still_loaded = "still loaded" in dlclose_run.stderr
-    embed = compile_embed(work)
-    embed_env = python_env(preload=False)
-    scipy_import = "import numpy, scipy.integrate"
-
-    def embed_trials(mode: str) -> int:
-        return sum(subprocess.run([str(embed), mode, scipy_import], env=embed_env,
-                                  capture_output=True).returncode != 0 for _ in range(trials))
-
-    embed_atexit, embed_main = embed_trials("atexit"), embed_trials("main")
-
-    # ---- markdown ----
-    lib = libpython()
-    md: list[str] = []
-    md.append(
-        "`tests/verification/c_host/host.c` is a minimal FMI 2.0 co-simulation importer in plain C "
-        "(about 340 lines, no Python in it): it `dlopen()`s an unzipped FMU's "
-        "`binaries/linux64/<model>.so`, resolves the `fmi2*` functions, instantiates with a "
-        "logger callback (variadic, formatted with `vsnprintf` to stderr), sets parameters "
-        "(`-p r:43=1600.0`, `-p s:4=bump`), calls setupExperiment and enter/exit "
-        "initialization, sets inputs (`-u r:0=0.01`) in initialization mode and before every "
-        "`fmi2DoStep`, steps with a fixed `h` to the stop time (`t = t0 + k*h`), prints the "
-        "chosen Real outputs as CSV (`%.17g`), terminates and frees. Any status other than "
-        "`fmi2OK` ends it with a nonzero exit code. It is compiled here with the machine's gcc "
-        f"against FMPy's headers ({build_seconds:.1f} s):\n")
-    md.append("```bash\n" + shlex.join(compile_command(Path("host"))).replace(str(ROOT) + "/", "")
-              + "\n```\n")
-    md.append("### What a C host must do for these (pythonfmu) FMUs on Linux\n")
-    md.append(
-        "1. **Provide libpython before loading the FMU.** The FMU's binary calls `Py_*` but has no "
-        "`DT_NEEDED` entry for libpython. Any one of:\n"
-        f"   - `LD_PRELOAD={lib}` (this interpreter's `LIBDIR/INSTSONAME`);\n"
-        "   - `dlopen(libpython, RTLD_NOW | RTLD_GLOBAL)` in the host before the FMU "
-        f"(`host -P {lib}`: {'works' if run_dlopen.ok else 'FAILED: ' + _first_error(run_dlopen.stderr)});\n"
-        f"   - link the host with `-Wl,--no-as-needed -lpython{sysconfig.get_config_var('LDVERSION')}` "
-        f"(+ `-L`/`-Wl,-rpath` to `{lib.parent}`): {'works' if run_linked.ok else 'FAILED'}, "
-        f"`NEEDED` = {', '.join(_needed(linked)) or '?'}. Without `--no-as-needed` the linker drops "
-        f"the unreferenced library (`NEEDED` = {', '.join(_needed(linked_plain)) or '?'}) and loading "
-        f"fails as without it{'' if not run_plain_link.ok else ' (here it did not fail!)'}.\n"
-        "2. **Point the embedded interpreter at the right Python.** pythonfmu 0.7 initializes "
-        "CPython without a program name, so CPython searches `python3` on `PATH` and derives "
-        "`sys.prefix` (standard library, site-packages) from it. Set\n"
-        f"   - `PYTHONHOME={env['PYTHONHOME']}` (`sys.base_prefix` of the Python whose libpython "
-        "is loaded: pins the standard library whatever `PATH` says), and\n"
-        f"   - `PYTHONPATH={env['PYTHONPATH']}` (the site-packages holding numpy, scipy, control; "
-        "in a virtual environment its own site-packages: `.pth` files there are not processed "
-        "from `PYTHONPATH`, so editable installs of those packages would need their paths too).\n"
-        "   The packages must be built for the same Python minor version as the libpython. "
-        "These variables are inherited by every process the host starts (another Python "
-        "started by it would use them too).\n"
-        "3. **Do not let pythonfmu finalize Python at exit.** The host ends with `_exit()` after "
-        "`fmi2Terminate`/`fmi2FreeInstance` and flushing its output (see below).\n")
-    md.append("As shell commands, for any Python with the packages:\n")
-    md.append("```bash\n" + recipe() + "\n./host -m VehiclePlant -g '<guid>' -t 1 -h 0.001 "
-              "-u r:0=0.01 -o 8,9,10 VehiclePlant/\n```\n")
-
-    md.append("### Errors seen without it (this run)\n")
-    md.append("| situation | exit code | what the host reports |\n|---|---|---|")
-
-    def row(label, run, *needles):
-        text = _first_error(run.stderr, *needles) if not run.ok else "runs (exit 0)"
-        text = text.replace(str(work) + "/", "")
-        md.append(f"| {label} | {run.returncode} | `{text.replace('|', '/')}` |")
-
-    row("no libpython (plain run)", bare, "cannot load")
-    row("host linked with plain `-lpython` (as-needed)", run_plain_link, "cannot load")
-    row("`PYTHONHOME` wrong", run_wrong_home, "Fatal Python error", "ModuleNotFound")
-    row("no `PYTHONHOME`/`PYTHONPATH`, `PATH=/usr/bin:/bin`", run_system_path,
-        "ModuleNotFoundError", "Fatal", "Error")
-    if venv_made:
-        row("no `PYTHONHOME`/`PYTHONPATH`, an empty venv first on `PATH`", run_venv,
-            "ModuleNotFoundError", "Fatal", "Error")
-        row("the same venv on `PATH`, with `PYTHONHOME` and `PYTHONPATH`", run_venv_fixed)
-    md.append("")
-    md.append(
-        "A wrong `PYTHONHOME` is fatal to the whole host process (CPython exits while "
-        "`fmi2Instantiate` starts it); a missing package is logged as a Fatal Python exception "
-        "and `fmi2Instantiate` returns NULL. Without `PYTHONHOME` the standard library and "
-        "site-packages follow the first `python3` on `PATH`: with `PATH=/usr/bin:/bin` that is "
-        f"the system's `/usr/bin/python3` ({'present' if Path('/usr/bin/python3').exists() else 'absent'} here), "
-        "and an activated venv becomes `sys.prefix` with only its own site-packages.\n")
-
-    md.append("### Agreement with FMPy (same FMU, same inputs, same call sequence)\n")
-    md.append("| run | steps (h) | outputs | max \\|C host − FMPy\\| | bit-identical samples | "
-              "max \\|value\\| | C host wall time | FMPy wall time |\n|---|---|---|---|---|---|---|---|")
-    for r in results:
-        c = r["case"]
-        md.append(f"| {c.label} | {int(round(c.stop / c.step))} ({c.step:g} s) | "
-                  f"{', '.join(c.outputs)} | {r['diff']:.3g} | {r['same']}/{r['total']} | "
-                  f"{r['scale']:.3g} | {r['run'].seconds:.2f} s | {r['fmpy_seconds']:.2f} s |")
-    md.append("")
-    md.append(
-        "Parameters and inputs: plant with `m = 1600`, `linear = false`, `z01..z04 = 0.01` m, "
-        "`u1..u4 = 0`; road with `profile = bump`; controllers with zero and with constant sensor "
-        "inputs (the LQG design runs inside the C host during initialization). The C host's wall "
-        "time includes starting the interpreter and importing numpy, scipy and control.\n")
-
-    md.append("### Ending the process\n")
-    md.append(
-        "pythonfmu starts the interpreter itself when the host has not (a C host) and finalizes it "
-        "(`Py_Finalize`, in its own thread) from the destructor of a static object, i.e. at `exit()` "
-        "or `dlclose()`. Repeated short plant runs:\n")
-    md.append("| how the host ends | nonzero exits | exit codes |\n|---|---|---|")
-    md.append(f"| `_exit()` after terminate/free (default) | {crash_default}/{trials} | {sorted(set(codes_default))} |")
-    md.append(f"| `exit()` (`host -e`) | {crash_exit}/{trials} | {sorted(set(codes_exit))} |")
-    md.append(f"| `dlclose()` then `exit()` (`host -c -e`) | {crash_dlclose}/{trials} | {sorted(set(codes_dlclose))} |")
-    md.append("")
-    md.append(
-        f"After `dlclose()` the FMU library is {'still loaded' if still_loaded else 'unloaded'} "
-        "(checked with `RTLD_NOLOAD`)" + (", so nothing is unloaded before exit and the "
-        "finalization runs in the exit handlers either way" if still_loaded else "") + ". "
-        "The crash, when it occurs, is a SIGSEGV (-11): heap corruption in the garbage collector "
-        "during `Py_Finalize` (seen with gdb). A ten-line C program without FMI "
-        "(`EMBED_C` in `harness/verify/c_host.py`) that calls `Py_Initialize()`, registers "
-        f"`atexit(Py_Finalize)` and runs `{scipy_import}` ended nonzero in {embed_atexit}/{trials} "
-        f"runs, and in {embed_main}/{trials} when it calls `Py_Finalize()` before returning from "
-        "`main`" + (": the problem is not specific to FMI or pythonfmu. That is consistent with "
-        "exit handlers registered by SciPy's extension modules at import running (exit handlers "
-        "run in reverse order) before a finalization registered earlier" if embed_atexit else
-        " (not reproduced without FMI in this run)") + ". A C host should therefore end with "
-        "`_exit()` once its results are written. "
-        "(Untried alternative: the host initializes Python itself before loading the FMU and never "
-        "finalizes it; pythonfmu then finds `Py_IsInitialized()` true and leaves the interpreter "
-        "alone.)\n")
-    return "\n".join(md)
+    return _make_section(figures_dir, quick)

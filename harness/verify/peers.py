@@ -7,15 +7,15 @@ compared with ours one by one:
 * **OSP libcosim** (``libcosimpy``), fixed-step algorithm, on the ``.ssp`` that
   :func:`harness.ssp.export_ssp` writes (libcosim applies its parameter bindings);
 * an **FMU container** built by fmu-manipulation-toolbox's ``fmucontainer`` from a JSON
-  description (the three FMUs, the system's 15 links, the parameters as start values, the
+  description (the three FMUs, the system's connections as links, the parameters as start values, the
   recorded variables as container outputs), run with ``fmpy.simulate_fmu``;
 * **FMPy's SSP runner** ``fmpy.ssp.simulation.simulate_ssp`` on the same ``.ssp``.
 
-Every peer runs in its own subprocess (a script written to the work folder; arguments in a
-JSON file, results back as ``.npy``): a process that ran pythonfmu FMUs in both libcosim and
-FMPy has crashed at exit, and unloading a pythonfmu library (FMPy's ``freeInstance`` calls
-``freeLibrary``) corrupts the heap at interpreter exit. The FMPy scripts therefore set
-``fmpy.fmi1._FMU.freeLibrary = lambda self: None`` before running. The container unloads
+Every peer runs in its own child process, ``python -m harness.verify.peer_runners.<tool>``
+(arguments in a JSON file, results back as ``.npy``): a process that ran pythonfmu FMUs in
+both libcosim and FMPy has crashed at exit, and unloading a pythonfmu library (FMPy's
+``freeInstance`` calls ``freeLibrary``) corrupts the heap at interpreter exit. The FMPy
+runners therefore set ``fmpy.fmi1._FMU.freeLibrary = lambda self: None`` before running. The container unloads
 its embedded libraries itself; an exit status of 134 (SIGABRT) *after* the results were
 written and fsynced would be tolerated and reported (it has not occurred).
 
@@ -41,19 +41,15 @@ per recorded variable (``component.variable``), stamped as the tool stamps it, p
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
-import textwrap
 import time as _time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
-
-import numpy as np
 
 from harness.errors import HarnessError
 from harness.master import Master
@@ -61,6 +57,10 @@ from harness.observers import Recorder
 from harness.scenario import Scenario, from_data
 from harness.ssp import export_ssp
 from harness.system import System
+
+from .peer_runners.protocol import child_env, launch
+from .peers_compare import (Comparison, PeerRun, VariableDifference, compare, libcosim_time_grid,
+                            max_abs_difference)
 
 __all__ = [
     "EXACT_STEP",
@@ -99,9 +99,9 @@ binary, so ``k*h``, ``k*h_ns/1e9``, a sum of ``h``'s and ``t_{k+1} - t_k`` are a
 On this grid every tool passes the FMUs bit-identical times and step sizes."""
 
 _FMU_NAMES = ("RoadInput", "VehiclePlant", "LqgController", "PassiveController")
-_UNITS = {"z0": "m", "z1": "m", "z2": "m", "z3": "m", "z4": "m", "z5": "m", "z6": "rad", "z7": "rad", "u": "N"}
 _TIMEOUT = 600.0
 _ABORT_CODES = (134, -6)  # SIGABRT: heap corruption at exit after unloading a pythonfmu library
+RUNNERS = "harness.verify.peer_runners"
 
 
 class PeerToolError(HarnessError, RuntimeError):
@@ -179,273 +179,28 @@ def differing_bindings(system: System) -> dict[str, tuple[Any, Any]]:
 
 
 # --------------------------------------------------------------------------------------
-# Results
+# Child processes
 # --------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class PeerRun:
-    """One run of one tool: ``data`` (``time`` + recorded columns, as the tool stamps them)."""
-
-    tool: str
-    data: np.ndarray
-    wall_time: float
-    notes: tuple[str, ...] = ()
-
-
-@dataclass(frozen=True)
-class VariableDifference:
-    """Largest difference of one variable; ``max_rel`` is ``max_abs / max|ours|`` over the run."""
-
-    name: str
-    max_abs: float
-    max_rel: float
-    scale: float
-    first_row: int | None  # our row index of the first differing sample, None if identical
-
-
-@dataclass(frozen=True)
-class Comparison:
-    """A peer run against ours after alignment: peer row ``i`` is our row ``i + shift``."""
-
-    shift: int
-    rows: int
-    time_offset: float  # max |t_peer[i] - t_ours[i + shift]|
-    variables: tuple[VariableDifference, ...]
-
-    @property
-    def max_rel(self) -> float:
-        return max(v.max_rel for v in self.variables)
-
-    @property
-    def max_abs(self) -> dict[str, float]:
-        return {v.name: v.max_abs for v in self.variables}
-
-    @property
-    def identical(self) -> bool:
-        """Bit for bit: every aligned sample equal."""
-        return all(v.max_abs == 0.0 for v in self.variables)
-
-    def variable(self, name: str) -> VariableDifference:
-        return next(v for v in self.variables if v.name == name)
-
-
-def compare(ours: np.ndarray, peer: np.ndarray, shift: int = 0,
-            variables: Sequence[str] | None = None) -> Comparison:
-    """Compare peer row ``i`` with our row ``i + shift`` for ``i`` where both exist.
-
-    ``shift = 0``: the peer stamps the values at ``t_k`` with ``t_k`` (libcosim, the
-    container under ``simulate_fmu``). ``shift = 1``: the peer's row ``i`` holds the values
-    after the step from ``t_i`` to ``t_{i+1}`` but is stamped ``t_i`` (``simulate_ssp``).
-
-    Examples
-    --------
-    >>> a = np.array([(0.0, 1.0), (1.0, 2.0)], dtype=[("time", float), ("x", float)])
-    >>> compare(a, a).identical
-    True
-    """
-    names = [n for n in (variables or peer.dtype.names) if n != "time"]
-    rows = min(len(peer), len(ours) - shift)
-    if rows <= 0:
-        raise ValueError(f"nothing to compare: {len(peer)} peer rows, {len(ours)} of ours, shift {shift}")
-    p, o = peer[:rows], ours[shift:shift + rows]
-    diffs = []
-    for name in names:
-        d = np.abs(p[name].astype(float) - o[name].astype(float))
-        scale = float(np.max(np.abs(ours[name])))
-        nonzero = np.flatnonzero(d)
-        max_abs = float(d.max())
-        diffs.append(VariableDifference(name, max_abs, max_abs / scale if scale > 0 else (0.0 if max_abs == 0 else math.inf),
-                                        scale, int(nonzero[0]) + shift if len(nonzero) else None))
-    offset = float(np.max(np.abs(p["time"] - o["time"])))
-    return Comparison(shift, rows, offset, tuple(diffs))
-
-
-def max_abs_difference(ours: np.ndarray, peer: np.ndarray, shift: int = 0) -> dict[str, float]:
-    """Max absolute difference per variable after alignment (see :func:`compare`)."""
-    return compare(ours, peer, shift).max_abs
-
-
-def libcosim_time_grid(step_ns: int, n_steps: int, start_time: float = 0.0) -> dict[str, int]:
-    """How libcosim's double times differ from ours (``t_k = start + k*h``) on one grid.
-
-    libcosim (``cosim/time.hpp``) keeps time in integer nanoseconds and gives an FMU
-    ``to_double_time_point(t_k) = k*h_ns / 1e9`` and ``to_double_duration(h, t_k) =
-    t_{k+1} - t_k`` (the difference of the two doubles), while our master gives ``k*h`` and
-    ``h``. Returns how many communication points and step sizes differ.
-    """
-    h = step_ns / 1e9
-    k = np.arange(n_steps + 1)
-    theirs = (k * step_ns) / 1e9
-    ours = start_time + k * h
-    steps = np.diff(theirs)
-    return {"points": int(np.sum(theirs != ours)), "steps": int(np.sum(steps != h)), "n": n_steps,
-            "max_point_error": float(np.max(np.abs(theirs - ours))),
-            "max_step_error": float(np.max(np.abs(steps - h)))}
-
-
-# --------------------------------------------------------------------------------------
-# Subprocess plumbing
-# --------------------------------------------------------------------------------------
-
-_PRELUDE = textwrap.dedent("""
-    import json, os, sys, time
-    import numpy as np
-    ARGS = json.load(open(sys.argv[1]))
-
-    def save(arr, notes=()):
-        with open(ARGS["out"], "wb") as f:
-            np.save(f, arr)
-            f.flush(); os.fsync(f.fileno())
-        with open(ARGS["out"] + ".json", "w") as f:
-            json.dump({"wall": time.perf_counter() - T0, "notes": list(notes)}, f)
-            f.flush(); os.fsync(f.fileno())
-
-    T0 = time.perf_counter()
-""")
-
-_FMPY_PATCH = textwrap.dedent("""
-    # Unloading a pythonfmu library corrupts the heap at interpreter exit: keep it loaded.
-    from fmpy.fmi1 import _FMU
-    _FMU.freeLibrary = lambda self: None
-""")
-
-_LIBCOSIM_SCRIPT = _PRELUDE + textwrap.dedent("""
-    from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint32
-    from libcosimpy._internal import libcosimc, wrap_function
-    from libcosimpy.CosimEnums import CosimVariableType
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-
-    log_output_level(CosimLogLevel.ERROR)
-    names, step, n = ARGS["variables"], ARGS["step_ns"], ARGS["n_steps"]
-    execution = CosimExecution.from_ssp_file(ARGS["ssp"], step_size=step)
-    index = {s.name.decode(): s.index for s in execution.slave_infos()}
-    refs = {c: {v.name.decode(): v.reference for v in execution.slave_variables(i)} for c, i in index.items()}
-    series = CosimObserver.create_time_series()
-    execution.add_observer(series)
-    for q in names:
-        c, v = q.split(".")
-        series.start_time_series(index[c], refs[c][v], CosimVariableType.REAL)
-    if not execution.simulate_until(n * step):
-        raise SystemExit("libcosim: simulate_until returned false")
-    # libcosimpy 0.0.6's time_series_real_samples trims its result by counting step numbers
-    # equal to 0, which also counts the genuine sample of step 0, so it loses the LAST
-    # sample. Call the C function and use the count it returns.
-    m = n + 8
-    get = wrap_function(lib=libcosimc(), funcname="cosim_observer_slave_get_real_samples",
-                        argtypes=[POINTER(CosimObserver), c_int, c_uint32, c_int64, c_size_t,
-                                  c_double * m, c_int64 * m, c_int64 * m], restype=c_int64)
-    columns, grid = {}, None
-    for q in names:
-        c, v = q.split(".")
-        values, steps, times = (c_double * m)(), (c_int64 * m)(), (c_int64 * m)()
-        count = get(series.ptr(), index[c], refs[c][v], 0, m, values, steps, times)
-        if count < 0:
-            raise SystemExit(f"libcosim: no samples of {q}")
-        this = (list(times[:count]), list(steps[:count]))
-        if grid is None:
-            grid = this
-        elif this != grid:
-            raise SystemExit(f"libcosim: {q} is sampled on a different grid")
-        columns[q] = values[:count]
-    arr = np.zeros(len(grid[0]), dtype=[("time", "f8"), ("step", "i8"), ("time_ns", "i8")] + [(q, "f8") for q in names])
-    arr["time_ns"], arr["step"] = grid
-    arr["time"] = arr["time_ns"] / 1e9
-    for q in names:
-        arr[q] = columns[q]
-    save(arr)
-""")
-
-_CONTAINER_SCRIPT = _PRELUDE + _FMPY_PATCH + textwrap.dedent("""
-    import fmpy
-    messages = []
-    def logger(component, instance, status, category, message):
-        messages.append(f"[{status}] {message.decode(errors='replace')}")
-    result = fmpy.simulate_fmu(ARGS["fmu"], start_time=ARGS["start_time"], stop_time=ARGS["stop_time"],
-                               output_interval=ARGS["step"], output=ARGS["variables"],
-                               debug_logging=False, fmi_call_logger=None, logger=logger)
-    save(result, messages)
-""")
-
-_SIMULATE_SSP_SCRIPT = _PRELUDE + _FMPY_PATCH + textwrap.dedent("""
-    import fmpy.ssp.simulation as sim
-    from fmpy.ssp.ssd import Parameter, ParameterSet
-
-    notes, pset = [], None
-    if ARGS["parameter_set"] is not None:
-        # simulate_ssp's set_value knows Real, Integer, Enumeration and Boolean only; the road
-        # profile is a String. This adds String (fmi2SetString) and delegates the rest.
-        original_set_value = sim.set_value
-        def set_value(component, name, value):
-            variable = component.variables[name]
-            if variable.type == "String":
-                component.fmu.setString([variable.valueReference], [str(value)])
-            else:
-                original_set_value(component, name, value)
-        sim.set_value = set_value
-        pset = ParameterSet(parameters=[Parameter(name=k, value=v) for k, v in ARGS["parameter_set"].items()])
-        notes.append("set_value extended to String")
-    if ARGS["initial_exchange"]:
-        # Not simulate_ssp's behaviour: before its first doStep, exchange the connected values
-        # as our master (and libcosim) do during initialization, to show that this alone
-        # explains the remaining difference.
-        original_do_step = sim.do_step
-        done = []
-        def do_step(component, time, step_size):
-            if not done:
-                system = component.parent
-                components, links = sim.find_components(system), sim.get_connections(system)
-                for _ in range(2):
-                    for c in components:
-                        for con in c.connectors:
-                            if con.kind == "input":
-                                sim.set_value(c, con.name, con.value)
-                        for con in c.connectors:
-                            if con.kind == "output":
-                                con.value = sim.get_value(c, con.name)
-                    for a, b in links:
-                        b.value = a.value
-                done.append(True)
-            original_do_step(component, time, step_size)
-        sim.do_step = do_step
-        notes.append("initial exchange emulated")
-    result = sim.simulate_ssp(ARGS["ssp"], start_time=ARGS["start_time"], stop_time=ARGS["stop_time"],
-                              step_size=ARGS["step"], parameter_set=pset)
-    save(result[["time"] + ARGS["variables"]], notes)
-""")
-
-
-def _run_script(tool: str, script: str, args: dict, workdir: Path, timeout: float) -> PeerRun:
+def _run_runner(tool: str, module: str, args: dict, workdir: Path, timeout: float) -> PeerRun:
+    """``python -m harness.verify.peer_runners.<module>`` on ``args``; the recording as a PeerRun."""
     workdir.mkdir(parents=True, exist_ok=True)
     tag = args.pop("tag")
-    script_path = workdir / f"{tag}.py"
-    script_path.write_text(script)
-    out = workdir / f"{tag}.npy"
-    for stale in (out, Path(f"{out}.json")):
-        stale.unlink(missing_ok=True)
-    args_path = workdir / f"{tag}.args.json"
-    args_path.write_text(json.dumps({**args, "out": str(out)}))
-    started = _time.perf_counter()
+    request = workdir / f"{tag}.args.json"
     try:
-        proc = subprocess.run([sys.executable, str(script_path), str(args_path)], capture_output=True,
-                              text=True, timeout=timeout, cwd=workdir)
+        done = launch(f"{RUNNERS}.{module}", args, request, workdir / f"{tag}.npy", timeout, workdir)
     except subprocess.TimeoutExpired as exc:
-        raise PeerToolError(f"{tool}: no result within {timeout:.0f} s ({script_path})") from exc
-    wall = _time.perf_counter() - started
-    meta = Path(f"{out}.json")
-    written = out.is_file() and meta.is_file()
+        raise PeerToolError(f"{tool}: no result within {timeout:.0f} s ({request})") from exc
+    written = done.written and done.out.is_file()
     notes = []
-    if proc.returncode != 0:
-        if not (written and proc.returncode in _ABORT_CODES):
-            raise PeerToolError(f"{tool}: exit status {proc.returncode} ({script_path}):\n{proc.stderr[-3000:]}")
-        notes.append(f"exit status {proc.returncode} after the results were written (tolerated)")
+    if done.returncode != 0:
+        if not (written and done.returncode in _ABORT_CODES):
+            raise PeerToolError(f"{tool}: exit status {done.returncode} ({request}):\n{done.stderr[-3000:]}")
+        notes.append(f"exit status {done.returncode} after the results were written (tolerated)")
     if not written:
-        raise PeerToolError(f"{tool}: exit status 0 but no results ({script_path}):\n{proc.stderr[-3000:]}")
-    info = json.loads(meta.read_text())
-    data = np.load(out)
-    return PeerRun(tool, data, wall, tuple(info["notes"]) + tuple(notes))
+        raise PeerToolError(f"{tool}: exit status 0 but no results ({request}):\n{done.stderr[-3000:]}")
+    return PeerRun(tool, done.data(), done.wall, tuple(done.meta()["notes"]) + tuple(notes))
 
 
 def _workdir(workdir: str | os.PathLike | None) -> Path:
@@ -490,7 +245,7 @@ def run_libcosim(system: System, scenario: Scenario, workdir: str | os.PathLike 
     ssp = export_ssp(system, workdir / f"{system.name}.ssp")
     args = {"tag": f"libcosim_{system.name}_{step_ns}", "ssp": str(ssp), "step_ns": step_ns,
             "n_steps": _n_steps(scenario), "variables": list(variables)}
-    return _run_script("libcosim", _LIBCOSIM_SCRIPT, args, workdir, timeout)
+    return _run_runner("libcosim", "libcosim", args, workdir, timeout)
 
 
 def _start_value(value: Any) -> Any:
@@ -551,10 +306,8 @@ def build_container(system: System, path: str | os.PathLike, step: float, sequen
     description.write_text(json.dumps(container_description(system, path.name, step, sequential, order, variables),
                                       indent=1))
     path.unlink(missing_ok=True)
-    code = ("import sys; from fmu_manipulation_toolbox.cli.fmucontainer import fmucontainer; "
-            "sys.argv[0] = 'fmucontainer'; fmucontainer()")
-    proc = subprocess.run([sys.executable, "-c", code, "-container", description.name, "-fmu-directory", "."],
-                          capture_output=True, text=True, timeout=timeout, cwd=folder)
+    proc = subprocess.run([sys.executable, "-m", f"{RUNNERS}.container", "build", description.name],
+                          capture_output=True, text=True, timeout=timeout, cwd=folder, env=child_env())
     if proc.returncode != 0 or not path.is_file():
         raise PeerToolError(f"fmucontainer: exit status {proc.returncode}, {path.name} "
                             f"{'written' if path.is_file() else 'not written'}:\n{(proc.stdout + proc.stderr)[-3000:]}")
@@ -567,7 +320,7 @@ def run_container(container: str | os.PathLike, scenario: Scenario, workdir: str
     workdir = _workdir(workdir)
     args = {"tag": f"container_{Path(container).stem}", "fmu": str(container), "start_time": scenario.start_time,
             "stop_time": scenario.stop_time, "step": scenario.step, "variables": list(variables)}
-    return _run_script("fmu container", _CONTAINER_SCRIPT, args, workdir, timeout)
+    return _run_runner("fmu container", "container", args, workdir, timeout)
 
 
 def run_simulate_ssp(ssp: str | os.PathLike, scenario: Scenario, workdir: str | os.PathLike | None = None,
@@ -586,7 +339,7 @@ def run_simulate_ssp(ssp: str | os.PathLike, scenario: Scenario, workdir: str | 
             "step": scenario.step, "variables": list(variables),
             "parameter_set": dict(parameter_set) if parameter_set is not None else None,
             "initial_exchange": initial_exchange}
-    return _run_script("simulate_ssp", _SIMULATE_SSP_SCRIPT, args, workdir, timeout)
+    return _run_runner("simulate_ssp", "fmpy_ssp", args, workdir, timeout)
 
 
 def bindings_of(system: System) -> dict[str, Any]:
@@ -594,318 +347,11 @@ def bindings_of(system: System) -> dict[str, Any]:
     return {f"{c.name}.{k}": v for c in system.components for k, v in c.parameters.items()}
 
 
-# --------------------------------------------------------------------------------------
-# The section
-# --------------------------------------------------------------------------------------
-
-
-@dataclass
-class _Study:
-    """Everything the section runs and shows."""
-
-    scenario: Scenario
-    exact: Scenario
-    runs: dict[str, PeerRun] = field(default_factory=dict)
-    comparisons: dict[str, Comparison] = field(default_factory=dict)
-    facts: dict[str, Any] = field(default_factory=dict)
-
-
-def _study(workdir: Path, quick: bool) -> _Study:
-    stop = 0.5 if quick else 2.0
-    scenario = peer_scenario("iso8608", stop_time=stop, step=1e-3)
-    exact = peer_scenario("iso8608", stop_time=stop, step=EXACT_STEP)
-    study = _Study(scenario, exact)
-    fmu_dir = snapshot_fmus(workdir / "fmus")
-    system = peer_system(scenario, fmu_dir)
-    system_exact = peer_system(exact, fmu_dir)
-    system_exact.name += "-exact"
-    r, c = study.runs, study.comparisons
-
-    r["ours J"] = run_ours(system, scenario, "jacobi")
-    r["ours GS"] = run_ours(system, scenario, "gauss-seidel")
-    r["ours J exact"] = run_ours(system_exact, exact, "jacobi")
-    study.facts["gs_order"] = Master(system, scenario.run_settings()).order
-
-    r["libcosim"] = run_libcosim(system, scenario, workdir / "libcosim")
-    r["libcosim exact"] = run_libcosim(system_exact, exact, workdir / "libcosim")
-    c["libcosim"] = compare(r["ours J"].data, r["libcosim"].data, 0, RECORDED)
-    c["libcosim exact"] = compare(r["ours J exact"].data, r["libcosim exact"].data, 0, RECORDED)
-    c["libcosim vs GS"] = compare(r["ours GS"].data, r["libcosim"].data, 0, RECORDED)
-    study.facts["libcosim grid"] = libcosim_time_grid(round(scenario.step * 1e9), _n_steps(scenario))
-
-    cdir = workdir / "container"
-    parallel = build_container(system, cdir / "fullcar_parallel.fmu", scenario.step)
-    r["container"] = run_container(parallel, scenario, cdir)
-    c["container"] = compare(r["ours J"].data, r["container"].data, 0, RECORDED)
-    c["container vs GS"] = compare(r["ours GS"].data, r["container"].data, 0, RECORDED)
-    sequential = build_container(system, cdir / "fullcar_sequential.fmu", scenario.step, sequential=True,
-                                 order=study.facts["gs_order"])
-    r["container seq"] = run_container(sequential, scenario, cdir)
-    c["container seq"] = compare(r["ours GS"].data, r["container seq"].data, 0, RECORDED)
-    study.facts["container description"] = json.loads((cdir / "fullcar_parallel.json").read_text())
-
-    sdir = workdir / "simulate_ssp"
-    ssp = export_ssp(system, sdir / f"{system.name}.ssp")
-    ssp_exact = export_ssp(system_exact, sdir / f"{system_exact.name}.ssp")
-    study.facts["differing bindings"] = differing_bindings(system)
-    r["ssp as is"] = run_simulate_ssp(ssp, scenario, sdir)
-    r["ssp"] = run_simulate_ssp(ssp, scenario, sdir, parameter_set=bindings_of(system))
-    r["ssp exact"] = run_simulate_ssp(ssp_exact, exact, sdir, parameter_set=bindings_of(system_exact))
-    r["ssp exact init"] = run_simulate_ssp(ssp_exact, exact, sdir, parameter_set=bindings_of(system_exact),
-                                           initial_exchange=True)
-    c["ssp as is"] = compare(r["ours J"].data, r["ssp as is"].data, 1, RECORDED)
-    c["ssp"] = compare(r["ours J"].data, r["ssp"].data, 1, RECORDED)
-    c["ssp shift 0"] = compare(r["ours J"].data, r["ssp"].data, 0, RECORDED)
-    c["ssp exact"] = compare(r["ours J exact"].data, r["ssp exact"].data, 1, RECORDED)
-    c["ssp exact init"] = compare(r["ours J exact"].data, r["ssp exact init"].data, 1, RECORDED)
-    k = np.arange(len(r["ssp"].data))
-    study.facts["ssp drift"] = float(np.max(np.abs(r["ssp"].data["time"] - (scenario.start_time + k * scenario.step))))
-    return study
-
-
-# ---- markdown --------------------------------------------------------------------------
-
-
-def _unit(name: str) -> str:
-    var = name.split(".")[1]
-    return _UNITS.get(var[:2], _UNITS.get(var[:1], ""))
-
-
-def _e(x: float) -> str:
-    if x == 0.0:
-        return "0"
-    if not math.isfinite(x):
-        return str(x)
-    return f"{x:.1e}"
-
-
-def _table(columns: Sequence[tuple[str, Comparison, str]], step: float | Sequence[float]) -> str:
-    """Per-variable rows; each column group: max abs, max rel (or first differing row)."""
-    head = ["variable", "unit"]
-    for title, _, kind in columns:
-        head += [f"{title}: max abs", f"{title}: max rel"] if kind == "absrel" else [f"{title}: max abs"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for name in RECORDED:
-        cells = [f"`{name}`", _unit(name)]
-        for _, comp, kind in columns:
-            v = comp.variable(name)
-            cells += [_e(v.max_abs), _e(v.max_rel)] if kind == "absrel" else [_e(v.max_abs)]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def _section_text(study: _Study, figure: str, runtime: float) -> str:
-    s, x, r, c, f = study.scenario, study.exact, study.runs, study.comparisons, study.facts
-    n = _n_steps(s)
-    nx = _n_steps(x)
-    grid = f["libcosim grid"]
-    order = " → ".join(f["gs_order"])
-    lc, lcx = c["libcosim"], c["libcosim exact"]
-    ct, cts = c["container"], c["container seq"]
-    sp, spx, spi, spn = c["ssp"], c["ssp exact"], c["ssp exact init"], c["ssp as is"]
-    worst = max(lc.variables, key=lambda v: v.max_rel)
-    ssp_rows = len(r["ssp"].data)
-    ssp_last = float(r["ssp"].data["time"][-1])
-    differing = ", ".join(f"`{k}` = {v[0]!r} (default {v[1]!r})" for k, v in f["differing bindings"].items())
-    first_ssp = min(v.first_row for v in spx.variables if v.first_row is not None)
-    road_same = all(spx.variable(q).max_abs == 0.0 for q in RECORDED if q.startswith("road."))
-    z5_end = abs(float(r["ssp exact"].data["plant.z5"][-1] - r["ours J exact"].data["plant.z5"][-1]))
-    notes = sorted({note for run in r.values() for note in run.notes if "tolerated" in note})
-    as_is_max = max(float(np.max(np.abs(r["ssp as is"].data[q]))) for q in RECORDED)
-    extra = ssp_rows - n
-    steps_text = (f"ran {ssp_rows} steps instead of {n} (the accumulated time before the last one, "
-                  f"{ssp_last!r}, is below the stop time; that row holds values at ≈ {ssp_last + s.step:.4f} s)"
-                  if extra > 0 else f"ran {ssp_rows} steps (last stamp {ssp_last!r})")
-
-    def summary_row(peer: str, scheme: str, alignment: str, comp: Comparison, verdict: str) -> str:
-        return f"| {peer} | {scheme} | {alignment} | {_e(comp.max_rel)} | {verdict} |"
-
-    text = f"""
-Three independent masters run the same three FMU files (copied once, so every run uses the same
-bytes) with the same parameters, and their samples are compared with ours one by one. Scenario:
-ISO 8608 class C road at 20 m/s (seed 1, left/right coherence 0.5), LQG controller, {s.stop_time:g} s
-at h = 1 ms ({n} steps); its elevation at t = 0 is not zero (z01(0) = {float(r['ours J'].data['road.z01'][0]):.4f} m),
-so a master that does not pass the road to the plant during initialization shows it. The
-*exact-grid* runs repeat it at h = 2⁻⁹ s = 1 953 125 ns ({nx} steps; the controller samples at
-the same period): a whole number of nanoseconds and exact in binary, so there `k·h`,
-`k·h_ns/10⁹`, a running sum of h and `t_(k+1) − t_k` are the same double and every tool hands the
-FMUs bit-identical times and step sizes. Relative differences are `max|peer − ours| / max|ours|`
-over the run, per variable. Each peer runs in its own subprocess; the FMPy-based ones set
-`fmpy.fmi1._FMU.freeLibrary = lambda self: None` first (unloading a pythonfmu library corrupts
-the heap at interpreter exit). Code: `harness/verify/peers.py`; tests: `tests/verification/test_peers.py`.
-
-| peer | its coupling scheme | alignment (peer row i ↔ our row) | max rel. difference (1 ms) | result |
-|---|---|---|---|---|
-{summary_row("OSP libcosim (libcosimpy 0.0.6), fixed step", "Jacobi, values exchanged during initialization", "i ↔ i (both from t = 0)", lc, "identical on the exact grid; rounding of the time at 1 ms")}
-{summary_row("fmu-manipulation-toolbox 2.0 container, parallel mode, under `fmpy.simulate_fmu`", "Jacobi", "i ↔ i", ct, "bit-identical")}
-{summary_row("same, `sequential` mode, FMUs in our order " + order, "Gauss-Seidel in the listed order", "i ↔ i (vs our Gauss-Seidel)", cts, "bit-identical")}
-{summary_row("FMPy 0.3.32 `simulate_ssp` with the bindings passed as `parameter_set`", "Jacobi, no initialization exchange", "i ↔ i + 1 (stamped before the step)", sp, "explained: initialization + stamping + drifting time")}
-
-![z5 from our master and each peer](figures/{figure})
-
-### OSP libcosim
-
-`CosimExecution.from_ssp_file(ssp, step_size=1 000 000 ns)` on the `.ssp` from
-`harness.ssp.export_ssp(harness.run.system_for(scenario, "lqg"), path)`; a time-series observer
-records every step. **Alignment:** libcosim's sample of step k is the value after the step to
-`t_k = k·h` (its observer also stores step 0, the values after initialization), exactly as our
-recorder's row k: {lc.rows} rows each, time stamps equal to within {_e(lc.time_offset)} s, no shift.
-libcosim exchanges connected values during initialization as we do: the first rows
-(t = 0 and after the first step, where the plant integrates the road's nonzero z0(0)) agree.
-
-{_table([("1 ms", lc, "absrel"), ("exact grid", lcx, "abs")], s.step)}
-
-**Why 1 ms is not bit-identical** ({worst.name}: {_e(worst.max_rel)} relative): libcosim keeps time in integer
-nanoseconds and gives an FMU `t_k = k·10⁶ ns / 10⁹` and the step `t_(k+1) − t_k` as a difference of
-doubles (`to_double_time_point`, `to_double_duration` in `cosim/time.hpp`); our master gives
-`t_k = k·0.001` and `h = 0.001`. On this grid {grid['points']} of the {grid['n'] + 1} communication points
-differ from ours in the last bit (≤ {_e(grid['max_point_error'])} s) and {grid['steps']} of the {grid['n']} step sizes differ
-from 0.001 by up to {_e(grid['max_step_error'])} s (the spacing of doubles near t). The road FMU evaluates its profile
-at `t + h` and the plant integrates over the step it is given, so the values differ at the 10⁻¹⁶
-level and the closed loop carries that to ≤ {_e(lc.max_rel)}. On the exact grid the times agree and the runs
-are **identical bit for bit** ({lcx.rows} rows, all {len(RECORDED)} variables), so nothing else differs: not
-the order in which inputs are set, not the initialization. (For contrast, against our
-Gauss-Seidel run libcosim differs by {_e(c['libcosim vs GS'].max_rel)}: it is a Jacobi master.)
-
-Peer-tool quirk: libcosimpy's `time_series_real_samples` trims its result by counting step
-numbers equal to 0, which also counts the genuine sample of step 0; called with `from_step=0` it
-therefore returns steps 0 … n−1 and loses the **last** sample (not step 0). We call the C
-function `cosim_observer_slave_get_real_samples` through libcosimpy's `wrap_function` and use the
-count it returns. libcosim needs the step size from us: our `.ssp` has no
-`DefaultExperiment/osp:Algorithm`.
-
-### fmu-manipulation-toolbox container
-
-`fmucontainer -container fullcar_parallel.json -fmu-directory .` with a JSON description: the
-three FMUs, the system's {len(f['container description']['link'])} connections as `link`s, all
-{len(f['container description']['start'])} parameter bindings as `start` values (the container sets
-them on the embedded FMUs during its own initialization), the {len(RECORDED)} recorded variables as container `output`s named
-`component.variable`, nothing automatic, `step_size` = h. The container is run with
-`fmpy.simulate_fmu(output_interval=h)`. It hosts our pythonfmu FMUs without trouble: its C code
-loads their libraries into the same (Python) process, where libpython is already loaded.
-**Its scheme:** per internal step it sets all inputs, steps every FMU at
-`t = start + n·time_step` with `time_step`, then reads all outputs (`-sequential` off: Jacobi), or,
-with `-sequential`, each FMU in the configuration order takes the outputs just computed by
-those before it (Gauss-Seidel). For the sequential container we list the FMUs in our master's
-Gauss-Seidel order ({order}: the controller has no direct feedthrough, so it steps before the
-plant; checked by hand on a bump road: with the order road → plant → controller the plant's z are
-bit-identical too, but u comes out one step ahead, because the controller then measures the plant
-already stepped to t_(k+1) and its u is stamped t_(k+1)). At initialization it propagates the links once in topological order (warning "Loop of
-links through the embedded FMU ...: it is initialized without the values its inputs get from
-the loop"); the values cut at the loop are the controller's u = 0 at t = 0, which is also what our
-iteration converges to. **Alignment:** `simulate_fmu` stamps `t_k = start + k·h` after the step to
-`t_k` and records t = 0: i ↔ i, {ct.rows} rows.
-
-{_table([("parallel vs our Jacobi", ct, "abs"), ("sequential vs our Gauss-Seidel", cts, "abs"), ("parallel vs our Gauss-Seidel", c['container vs GS'], "absrel")], s.step)}
-
-Both containers are **identical bit for bit** to the matching algorithm of ours at h = 1 ms: the
-container passes the sub-FMUs its own `time_step` and a time computed from a step counter, the
-same doubles as our master. The last column shows that the choice of scheme matters at the
-percent level (one step of lag in the loop), far above the differences between tools. Cosmetic: the
-container logs "Solver configure...." with status Error at instantiation although nothing
-fails (it has no Model-Exchange FMU to solve for).
-
-### FMPy's `simulate_ssp`
-
-On the same exported `.ssp`. **It ignores the file's parameter bindings**: run as is, every
-FMU keeps its defaults, here the road profile `zero`, and every recorded variable is
-identically zero (max over all {len(RECORDED)} variables and {len(r['ssp as is'].data)} rows: {_e(as_is_max)}; ours reaches
-|z5| = {_e(spn.variable('plant.z5').scale)} m).
-The bindings that change an FMU default are {differing}, and the String `profile` cannot be
-avoided (it is what selects a road at all). Its own `parameter_set` argument cannot set it
-either: its `set_value` knows Real, Integer, Enumeration and Boolean and raises
-`Exception("Unsupported type: String")`. So for the comparison we pass all bindings as
-`parameter_set` (names `component.parameter`) and extend `set_value` by four lines that call
-`fmi2SetString`; the rest is FMPy's own code. What remains, and why:
-
-* **Stamping.** Its loop sets the inputs, steps every component, applies the connections and
-  then appends the row with the time *before* the step: row i holds the values at `t_(i+1)`
-  stamped `t_i`, and there is no row for t = 0 (the values after initialization). Aligned
-  i ↔ i + 1; without the shift the difference is {_e(c['ssp shift 0'].max_rel)} (relative, worst variable).
-* **Time.** `time += step_size` drifts: the stamps differ from `k·h` by up to {_e(f['ssp drift'])} s, the
-  drifted time is what the FMUs get as `currentCommunicationPoint`, and `while time < stop_time`
-  {steps_text}; we compare the {sp.rows} rows both have.
-* **Initialization.** It connects nothing before the first step: all connectors start at 0.0 and
-  `fmi2EnterInitializationMode`/`fmi2ExitInitializationMode` are called back to back, so in the
-  first step the plant integrates with z01..z04 = 0 instead of the road's z0(0) ≠ 0. Everything
-  else the first step uses is the same as ours (the plant starts at rest, so the controller's
-  inputs and its u are 0 at t = 0 in both).
-
-{_table([("1 ms", sp, "absrel"), ("exact grid", spx, "absrel"), ("exact grid + initial exchange", spi, "abs")], s.step)}
-
-On the exact grid (no time drift; {len(r['ssp exact'].data)} rows, stamps `t_i` equal to ours) the road columns are
-{'identical' if road_same else 'NOT identical'} and the first differing sample of the plant is row {first_ssp} of ours, i.e. the state
-after the very first step; the difference then decays with the suspension's damping (|Δz5| = {_e(z5_end)} m at
-the end). Adding an exchange of the connected values before the first step (two sweeps of set
-inputs → get outputs → apply connections, as our master's initialization does) makes the run
-**identical bit for bit** (last column): the missing initialization exchange, the stamping and the
-drifting time explain the whole difference. At 1 ms the initialization difference dominates the
-plant and the controller; the drifting time shows alone in the road columns
-(≤ {_e(max(sp.variable(q).max_rel for q in RECORDED if q.startswith('road.')))} relative, growing with t).
-
-{('Exit status notes: ' + '; '.join(notes)) if notes else 'Every peer subprocess exited with status 0 (none needed the tolerance for exit status 134).'}
-Runtime of this section: {runtime:.0f} s (our runs {sum(v.wall_time for k, v in r.items() if k.startswith('ours')):.1f} s in
-process; peer subprocesses {sum(v.wall_time for k, v in r.items() if not k.startswith('ours')):.1f} s, most of it process start-up and
-FMU instantiation: each pythonfmu FMU imports numpy/scipy/control, and the controller designs its LQG).
-"""
-    return textwrap.dedent(text).strip()
-
-
-def _figure(study: _Study, path: Path) -> Path:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    r = study.runs
-    ours = r["ours J"].data
-    fig = Figure(figsize=(8.0, 6.0), dpi=120, layout="constrained")
-    FigureCanvasAgg(fig)
-    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
-    top.plot(ours["time"], ours["plant.z5"] * 1e3, color="k", linewidth=2.4, label="ours (Jacobi)")
-    # simulate_ssp: drawn at the time its values belong to (t_{i+1}), not its stamp
-    ssp = r["ssp"].data
-    ssp_time = ours["time"][1:1 + len(ssp)]
-    peers = [("libcosim", r["libcosim"].data["time"], r["libcosim"].data, "C0", "--", study.comparisons["libcosim"]),
-             ("fmucontainer (parallel)", r["container"].data["time"], r["container"].data, "C1", ":",
-              study.comparisons["container"]),
-             ("simulate_ssp (+ parameter_set)", ssp_time, ssp[:len(ssp_time)], "C3", "-.", study.comparisons["ssp"])]
-    for label, t, data, color, style, _ in peers:
-        top.plot(t, data["plant.z5"] * 1e3, color=color, linestyle=style, linewidth=1.2, label=label)
-    as_is = r["ssp as is"].data
-    top.plot(ours["time"][1:1 + len(as_is)], as_is["plant.z5"][:len(ours) - 1] * 1e3, color="0.6", linewidth=1.0,
-             label="simulate_ssp as is (bindings ignored: road 'zero')")
-    top.set_ylabel("body heave z5 [mm]")
-    top.set_title(f"z5 on an ISO 8608 class C road, h = {study.scenario.step * 1e3:g} ms, LQG")
-    top.legend(loc="best", fontsize=8)
-    top.grid(True, alpha=0.3)
-    for label, t, data, color, style, comp in peers:
-        n = comp.rows
-        o = ours["plant.z5"][comp.shift:comp.shift + n]
-        d = np.abs(data["plant.z5"][:n] - o)
-        tt = t[:n]
-        if np.all(d == 0):
-            bottom.plot([], [], color=color, linestyle=style, label=f"{label}: 0 at every sample")
-            continue
-        shown = np.where(d > 0, d, np.nan)  # equal samples leave gaps (log scale)
-        bottom.semilogy(tt, shown, color=color, linestyle=style, linewidth=1.0,
-                        label=f"{label}: max {d.max():.1e} m" + (", gaps: equal" if np.any(d == 0) else ""))
-    bottom.set_yscale("log")
-    bottom.set_ylabel("|peer − ours| [m]")
-    bottom.set_xlabel("time [s]")
-    bottom.legend(loc="center right", fontsize=8)
-    bottom.grid(True, alpha=0.3, which="both")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    fig.clear()
-    return path
-
-
 def make_section(figures_dir: str | os.PathLike, quick: bool = False) -> str:
     """Run the three peer comparisons; write ``figures_dir/peers_z5.png``; return markdown.
 
     ``quick`` shortens the runs from 2 s to 0.5 s (same checks).
     """
-    started = _time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="fullcar_peers_") as tmp:
-        study = _study(Path(tmp), quick)
-        figure = _figure(study, Path(figures_dir) / "peers_z5.png")
-        return _section_text(study, figure.name, _time.perf_counter() - started)
+    from .peers_report import make_section as _make_section
+
+    return _make_section(figures_dir, quick)

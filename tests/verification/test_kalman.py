@@ -14,8 +14,11 @@ import numpy as np
 import pytest
 
 from harness.verify import kalman
-from harness.verify.kalman import KALMAN_ROAD, LAGS
 
+# The section's whiteness test looks at lags 1..20: the bound 2/sqrt(N) holds per lag, and 20
+# lags of 1 ms span the body's fastest closed-loop dynamics (specified in the section).
+LAGS = 20
+N_SENSORS = 7  # zr1..zr4, acc5, v6, v7: the LQG's measurements (the controller FMU's inputs)
 FAST_STOP = 20.0  # [s] 15 s kept after settling: 15000 samples
 SLOW_STOP = 90.0
 
@@ -60,7 +63,7 @@ def test_innovation_covariance(consistency):
 def test_innovations_are_white(consistency):
     """Autocorrelation at lags 1..20: about 95 % inside +-2/sqrt(N) (>= 88 %: 5 binomial sigmas below)."""
     c = consistency
-    assert c.autocorr.shape == (7, LAGS)
+    assert c.autocorr.shape == (N_SENSORS, LAGS)
     assert c.inside_fraction >= 0.88
     assert np.max(np.abs(c.autocorr)) < 3 * c.bound
 
@@ -97,7 +100,7 @@ def test_default_band_starves_the_accelerometer():
     ~7 % below C P C' + V; with n_max = 49 it is within 1 %."""
     design = kalman.design_for()
     for n_max, low, high in ((2.83, 0.90, 0.96), (49.0, 0.99, 1.01)):
-        pred = kalman.predicted_statistics(design, {**KALMAN_ROAD, "n_max": n_max})
+        pred = kalman.predicted_statistics(design, {**kalman.KALMAN_ROAD, "n_max": n_max})
         ratio = pred.innovation[4, 4] / pred.filter_innovation[4, 4]
         assert low < ratio < high, (n_max, ratio)
 

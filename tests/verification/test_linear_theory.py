@@ -16,9 +16,26 @@ import pytest
 from fullcar.design import LqgSettings, design_lqg
 from fullcar.linear import OUTPUT_NAMES, linearize
 from fullcar.params import VehicleParams
+from harness.verify import linear_checks as lc
 from harness.verify import linear_theory as lt
 
 FAST_FREQUENCIES = (1.0, 5.0, 10.0)
+# Tolerances, each with its reason:
+# the sine run discards its start until the modal transient bound is below 1e-7 of the
+# response; with the least-squares fit and rounding the exact sampled theory must match to 1e-6
+FR_TOL_SAMPLED = 1e-6
+# against the continuous theory, after removing the hold's half-step lead 180 f h: the remainder
+# (the sinc(f h) droop, (pi f h)^2 / 6 = 3.7e-4 at 15 Hz and h = 1 ms, and the aliased images) is
+# second order in h; 2e-3 in gain and 0.1 deg in phase bound it up to 15 Hz
+FR_TOL_CONT_GAIN = 2e-3
+FR_TOL_CONT_PHASE = 0.1  # [deg]
+# the variance estimate over one window: the Gaussian sampling sigma is an upper bound for the
+# multisine road (test_sampling_sigma_bounds_the_spread_over_road_seeds), 3 sigma is the band
+COV_SIGMAS = 3.0
+# the periodic steady state of the recorded road leaves only the start transient, which has
+# decayed over 6 s (> 15 time constants of every visibly excited mode) to below 1e-4
+COV_TOL_PERIODIC = 1e-4
+NOISE_RMS = 5e-3  # [m] the section's white-noise road, each track (what the road is asked for)
 BODY = ("z5", "z6", "z7", "zr1", "zr3")  # outputs whose |H|^2 decays fast enough for white noise
 
 
@@ -76,7 +93,7 @@ def test_continuous_band_integral_tends_to_continuous_lyapunov():
 def test_fit_sine_recovers_amplitude_and_phase():
     t = np.arange(0.0, 3.0, 1e-3)
     y = 2.5 * np.cos(2 * np.pi * 3.0 * t + 0.7) + 0.1
-    Y, resid = lt.fit_sine(t, y, 3.0)
+    Y, resid = lc.fit_sine(t, y, 3.0)
     assert abs(Y - 2.5 * np.exp(0.7j)) < 1e-12
     assert resid < 1e-12
 
@@ -86,9 +103,9 @@ def test_sampling_sigma_bounds_the_spread_over_road_seeds():
     # driven alike by both tracks the spread is about 1/sqrt(2) of it
     loop = lt.standard_loop("passive")
     rows = [list(lt.LOOP_OUTPUTS).index(n) for n in ("z5", "acc5", "z7", "Ft1")]
-    band = lt.road_variance(loop, lt.NOISE_RMS, lt.NOISE_BANDWIDTH)
+    band = lt.road_variance(loop, NOISE_RMS, lt.NOISE_BANDWIDTH)
     sigma = band.sampling_sigma(20.0)[rows]
-    spread = lt.seed_spread(loop, rows, band.variance[rows], 20.0, seeds=range(40))
+    spread = lc.seed_spread(loop, rows, band.variance[rows], 20.0, seeds=range(40))
     assert np.all(spread < sigma)
     assert 0.5 < spread[0] / sigma[0] < 0.9  # z5
 
@@ -96,31 +113,31 @@ def test_sampling_sigma_bounds_the_spread_over_road_seeds():
 # ------------------------------------------------------------------ co-simulation
 
 
-def _check_point(q: lt.FrequencyPoint) -> None:
+def _check_point(q: lc.FrequencyPoint) -> None:
     assert q.saturated == 0
-    assert q.error_sampled <= lt.FR_TOL_SAMPLED, (q.frequency, q.measured, q.sampled)
+    assert q.error_sampled <= FR_TOL_SAMPLED, (q.frequency, q.measured, q.sampled)
     if q.continuous is not None:
-        assert abs(q.gain_ratio_continuous - 1.0) <= lt.FR_TOL_CONT_GAIN
-        assert abs(q.phase_lead_continuous - q.hold_lead) <= lt.FR_TOL_CONT_PHASE
+        assert abs(q.gain_ratio_continuous - 1.0) <= FR_TOL_CONT_GAIN
+        assert abs(q.phase_lead_continuous - q.hold_lead) <= FR_TOL_CONT_PHASE
 
 
 @pytest.mark.parametrize("controller", lt.CONTROLLERS)
 @pytest.mark.parametrize("frequency", FAST_FREQUENCIES)
 def test_heave_frequency_response_matches_sampled_theory(fmus, controller, frequency):
-    _check_point(lt.frequency_point(controller, frequency))
+    _check_point(lc.frequency_point(controller, frequency))
 
 
-def _check_covariance(chk: lt.CovarianceCheck) -> None:
+def _check_covariance(chk: lc.CovarianceCheck) -> None:
     assert chk.saturated == 0
-    assert chk.road_rms == pytest.approx(lt.NOISE_RMS, rel=1e-9)  # the window is one road period
+    assert chk.road_rms == pytest.approx(NOISE_RMS, rel=1e-9)  # the window is one road period
     bad = [(s.label, r - 1, sg) for s, r, sg in zip(chk.signals, chk.ratio, chk.sigma)
-           if abs(r - 1) > lt.COV_SIGMAS * sg]
+           if abs(r - 1) > COV_SIGMAS * sg]
     assert not bad, bad
-    np.testing.assert_array_less(chk.periodic_error, lt.COV_TOL_PERIODIC)
+    np.testing.assert_array_less(chk.periodic_error, COV_TOL_PERIODIC)
 
 
 def test_passive_covariance_within_sampling_error(fmus):
-    _check_covariance(lt.covariance_check("passive", window=20.0, spread=False))
+    _check_covariance(lc.covariance_check("passive", window=20.0, spread=False))
 
 
 # ------------------------------------------------------------------ slow
@@ -130,14 +147,14 @@ def test_passive_covariance_within_sampling_error(fmus):
 @pytest.mark.parametrize("controller", lt.CONTROLLERS)
 @pytest.mark.parametrize("frequency", [f for f in lt.FR_FREQUENCIES if f not in FAST_FREQUENCIES])
 def test_heave_frequency_response_full_grid(fmus, controller, frequency):
-    _check_point(lt.frequency_point(controller, frequency))
+    _check_point(lc.frequency_point(controller, frequency))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("frequency", (5.0, 15.0))
 def test_hold_lead_halves_with_the_step(fmus, frequency):
-    coarse = lt.frequency_point("passive", frequency, step=lt.STEP)
-    fine = lt.frequency_point("passive", frequency, step=lt.STEP / 2)
+    coarse = lc.frequency_point("passive", frequency, step=lt.STEP)
+    fine = lc.frequency_point("passive", frequency, step=lt.STEP / 2)
     for q in (coarse, fine):
         _check_point(q)
     assert fine.phase_lead_continuous == pytest.approx(coarse.phase_lead_continuous / 2, rel=0.05)
@@ -149,7 +166,7 @@ def test_hold_lead_halves_with_the_step(fmus, frequency):
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", lt.CONTROLLERS)
 def test_covariance_long_run(fmus, controller):
-    _check_covariance(lt.covariance_check(controller, window=200.0, spread=False))
+    _check_covariance(lc.covariance_check(controller, window=200.0, spread=False))
 
 
 @pytest.mark.slow

@@ -8,8 +8,9 @@ force one step late; both are first-order errors in the step h, which the tests 
 convergence properties, and as agreement to integrator accuracy with references that
 reproduce the master's coupling exactly.
 
-Run: the 50 mm bump under the left wheels at 10 m/s, 1.5 s, controller Ts = 10 ms (every
-step in the study divides it, so the controller samples at the same instants for every h).
+Run: the 50 mm bump under the left wheels at 10 m/s (BUMP, stated here), 1.5 s, controller
+Ts = 10 ms (every step in the study divides it, so the controller samples at the same instants
+for every h). Every tolerance is this file's, with its reason next to it.
 """
 from __future__ import annotations
 
@@ -19,21 +20,44 @@ import numpy as np
 import pytest
 
 from harness.verify import monolithic as mono
-from harness.verify.monolithic import (
-    BUMP_ROAD, DISPLACEMENTS, STEPS, Case, Coupling, group_errors, max_errors, observed_orders,
-)
+from harness.verify.monolithic import Case, Coupling, group_errors, max_errors, observed_orders
 
-GS_LQG = Case("lqg", linear=False, algorithm="gauss-seidel")
-JACOBI_LQG = Case("lqg", linear=False, algorithm="jacobi")
+# The run, stated here so that the bounds below follow from it: a 50 mm, 1 m cosine bump under
+# the left wheels, 1 m ahead of the front axle, at 10 m/s.
+BUMP = {"profile": "bump", "bump_height": 0.05, "bump_length": 1.0, "bump_position": 1.0,
+        "bump_sides": "left", "speed": 10.0}
+# z0(x) = H/2 (1 - cos(2 pi x / L)) has the largest slope pi H / L; at speed V the road rate is
+# pi H V / L (closed form)
+ROAD_RATE = math.pi * BUMP["bump_height"] * BUMP["speed"] / BUMP["bump_length"]
+DISPLACEMENTS = tuple(f"z{i}" for i in range(1, 8))
+STUDY_TS = 1e-2  # [s] the study's controller period: a multiple of every step below
+GS_LQG = Case("lqg", linear=False, algorithm="gauss-seidel", sample_period=STUDY_TS)
+JACOBI_LQG = Case("lqg", linear=False, algorithm="jacobi", sample_period=STUDY_TS)
 FAST_STEPS = (1e-3, 5e-4, 1e-4)
-ROAD_RATE = mono.road_rate_max(BUMP_ROAD)  # max |dz0/dt| = pi * 0.05 m * 10 m/s / 1 m
+GRID_STEPS = (1e-4, 5e-4, 1e-3, 2e-3, 5e-3)
 # the plant's RK4 substeps (<= 1 ms) agree with a tight reference to ~1e-8 m (fullcar.plant)
 RK4_BOUND = 1e-7  # [m], [rad]
 
 
+def first_order_error(ref: mono.Reference, step: float) -> dict[str, float]:
+    """(h/2) max|dz/dt| per displacement: the error of a response shifted by half a step.
+
+    A road held at one end of the step leads or lags the true road by h/2 on average, so to
+    first order the response is the truth shifted by h/2 (Taylor: e = (h/2) dz/dt).
+    """
+    return {z: 0.5 * step * float(np.max(np.abs(ref.values["v" + z[1:]]))) for z in DISPLACEMENTS}
+
+
+def test_observed_orders_of_a_power_law():
+    """Source of truth: closed form. e = c h^p gives order p between any two steps and as the slope."""
+    h = [1e-4, 1e-3, 5e-3]
+    pairwise, slope = observed_orders(h, [3.0 * x**1.5 for x in h])
+    assert pairwise == pytest.approx([1.5, 1.5], rel=1e-12) and slope == pytest.approx(1.5, rel=1e-12)
+
+
 @pytest.fixture(scope="module")
 def truth(fmus):
-    return mono.reference(GS_LQG)
+    return mono.reference(GS_LQG, BUMP)
 
 
 @pytest.fixture(scope="module")
@@ -41,21 +65,21 @@ def gs(fmus, truth):
     """{h: (errors vs truth, outputs)} for Gauss-Seidel, LQG, nonlinear plant."""
     out = {}
     for h in FAST_STEPS:
-        _, values, _ = mono.cosimulate(GS_LQG, h)
+        _, values, _ = mono.cosimulate(GS_LQG, h, BUMP)
         out[h] = (max_errors(values, truth), values)
     return out
 
 
 @pytest.fixture(scope="module")
 def jacobi_1ms(fmus, truth):
-    _, values, _ = mono.cosimulate(JACOBI_LQG, 1e-3)
+    _, values, _ = mono.cosimulate(JACOBI_LQG, 1e-3, BUMP)
     return max_errors(values, truth), values
 
 
 def test_reference_is_converged():
     """The reference's own error: rtol 1e-10 against rtol 1e-12, far below any co-simulation error here."""
-    loose = mono.reference(GS_LQG, stop_time=0.6)
-    tight = mono.reference(GS_LQG, stop_time=0.6, rtol=1e-12, atol=1e-14)
+    loose = mono.reference(GS_LQG, BUMP, stop_time=0.6)
+    tight = mono.reference(GS_LQG, BUMP, stop_time=0.6, rtol=1e-12, atol=1e-14)
     diff = max(float(np.max(np.abs(loose.values[z] - tight.values[z]))) for z in DISPLACEMENTS)
     assert diff < 1e-9
 
@@ -85,7 +109,7 @@ def test_error_at_smallest_step_is_the_road_hold(gs, truth):
     for z in DISPLACEMENTS:
         limit = bound if z in ("z1", "z2", "z3", "z4", "z5") else bound / lever
         assert errors[z] <= limit, (z, errors[z], limit)
-    estimate = mono.first_order_estimate(truth, h)
+    estimate = first_order_error(truth, h)
     for z in DISPLACEMENTS:
         assert 0.9 <= errors[z] / estimate[z] <= 1.1, (z, errors[z], estimate[z])
 
@@ -94,8 +118,8 @@ def test_master_adds_nothing_but_its_coupling(gs, jacobi_1ms):
     """Against references that hold the road as the master does (and delay Jacobi's force by h), the
     co-simulation agrees to the plant integrator's accuracy: that is all the coupling error there is."""
     h = 1e-3
-    own_gs = mono.reference(GS_LQG, coupling=Coupling.gauss_seidel(h))
-    own_jacobi = mono.reference(JACOBI_LQG, coupling=Coupling.jacobi(h))
+    own_gs = mono.reference(GS_LQG, BUMP, coupling=Coupling.gauss_seidel(h))
+    own_jacobi = mono.reference(JACOBI_LQG, BUMP, coupling=Coupling.jacobi(h))
     for values, own in ((gs[h][1], own_gs), (jacobi_1ms[1], own_jacobi)):
         err = max_errors(values, own)
         assert max(err[z] for z in DISPLACEMENTS) < RK4_BOUND
@@ -110,7 +134,7 @@ def test_jacobi_one_step_delay(gs, jacobi_1ms):
     e_gs, e_j = group_errors(gs[h][0]), group_errors(jacobi_1ms[0])
     assert e_j["z1..z4"] > 1.05 * e_gs["z1..z4"]
     assert e_j["u1..u4"] > 1.05 * e_gs["u1..u4"]
-    road_only = mono.reference(JACOBI_LQG, coupling=Coupling.jacobi_road_only(h))
+    road_only = mono.reference(JACOBI_LQG, BUMP, coupling=Coupling.jacobi_road_only(h))
     delay = group_errors(max_errors(jacobi_1ms[1], road_only))
     # the delay alone: a shift of h in a force of ~100 N changing over ~0.1 s
     assert 100 * RK4_BOUND < delay["z1..z4"] < e_j["z1..z4"]
@@ -124,14 +148,15 @@ def test_jacobi_one_step_delay(gs, jacobi_1ms):
 @pytest.fixture(scope="module")
 def grid(fmus):
     cases = mono.default_cases() + mono.shipped_period_cases()
-    return {r.case: r for r in mono.run_study(cases, STEPS, decompose=(5e-4, 1e-3, 2e-3, 5e-3))}
+    assert {c.sample_period for c in mono.default_cases()} == {STUDY_TS}
+    return {r.case: r for r in mono.run_study(cases, GRID_STEPS, BUMP, decompose=(5e-4, 1e-3, 2e-3, 5e-3))}
 
 
 @pytest.mark.slow
 def test_grid_orders(grid):
     """Every displacement, every case at Ts = 10 ms: least-squares order 1 +- 0.05, each interval >= 0.8."""
     for case, res in grid.items():
-        if case.sample_period != mono.STUDY_SAMPLE_PERIOD:
+        if case.sample_period != STUDY_TS:
             continue
         groups = ["z1..z4", "z5", "z6", "z7"] + (["u1..u4"] if case.controller == "lqg" else [])
         for g in groups:
@@ -157,8 +182,8 @@ def test_grid_jacobi_delay(grid):
     error has order 1. Open loop: the two schemes differ only in the road's side of the step (+-5 %)."""
     for linear in (False, True):
         for controller in ("passive", "lqg"):
-            g = grid[Case(controller, linear, "gauss-seidel")]
-            j = grid[Case(controller, linear, "jacobi")]
+            g = grid[Case(controller, linear, "gauss-seidel", STUDY_TS)]
+            j = grid[Case(controller, linear, "jacobi", STUDY_TS)]
             ratio = np.array(j.series("z1..z4")) / np.array(g.series("z1..z4"))
             if controller == "lqg":
                 assert np.all(ratio > 1.05), (linear, ratio)
@@ -181,6 +206,6 @@ def test_grid_shipped_sample_period(grid):
             assert all(0.95 <= p <= 1.05 for p in pairwise[:2]), (algorithm, g, pairwise)
         u = res.series("u1..u4")
         # e(h_i+1) / e(h_i) relative to h_i+1 / h_i: 1 for an error proportional to h
-        regular = [u[i + 1] / u[i] / (STEPS[i + 1] / STEPS[i]) for i in range(len(STEPS) - 1)]
+        regular = [u[i + 1] / u[i] / (GRID_STEPS[i + 1] / GRID_STEPS[i]) for i in range(len(GRID_STEPS) - 1)]
         assert math.isclose(regular[0], 1.0, rel_tol=0.05), regular
         assert any(abs(r - 1.0) > 0.2 for r in regular[2:]), regular

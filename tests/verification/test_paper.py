@@ -18,3 +18,22 @@ def test_comfort_and_road_holding_conflict(tmp_path):
     holding_first = tradeoff_point(rows[(0.01, 36000.0)])
     assert comfort_first[0] < holding_first[0]  # better comfort (lower weighted acceleration)
     assert comfort_first[1] > holding_first[1]  # worse road holding (higher dynamic load ratio)
+
+
+def test_the_tradeoff_prose_counts_what_ran():
+    """Source of truth: the specified behaviour (a claim about the grid is computed from the points
+    that ran). The shipped sweep is q1 x q3 = 4 x 4; a quick run keeps every 5th point, 4 of 16,
+    which is not a 4 x 4 grid and must not be called one."""
+    from types import SimpleNamespace
+
+    from harness.sweep import Sweep, load_sweep
+    from harness.verify.paper import QUICK_EVERY, SweepShape
+    from harness.verify.paper_report import _grid
+
+    sweep = load_sweep("lqr-tradeoff")
+    full = SweepShape.of(sweep)
+    assert full.points == 16 and [len(v) for v in full.values.values()] == [4, 4]
+    assert _grid(SimpleNamespace(sweep=full)) == "q1 x q3 = 4 x 4 weights around Table 3"
+    quick = SweepShape.of(Sweep(sweep.name, sweep.base, sweep.points[::QUICK_EVERY], sweep.parameters))
+    assert quick.points == 4
+    assert _grid(SimpleNamespace(sweep=quick)).startswith("4 of the q1 x q3 = 4 x 4")

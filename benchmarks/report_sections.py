@@ -1,0 +1,360 @@
+"""Sections 1-6 of the benchmark report, each from the suite's raw results."""
+from __future__ import annotations
+
+import math
+import statistics
+from typing import Any
+
+from .report_numbers import (_COMPARED_WITH, MEMORY_FLAT_BYTES, breakdown_table, context, fmt, linear_fit,
+                             peer_summary, table, us)
+
+
+def _tools(ctx: dict) -> dict[str, tuple[str, str]]:
+    n, h = ctx["n_record"], ctx["step_ms"]
+    return {
+        "harness": ("our harness (`harness.master`)", f"the scenario's {n} variables every {h} (Recorder)"),
+        "harness_norec": ("our harness, no recorder", "nothing"),
+        "libcosim": ("OSP libcosim (libcosimpy)", f"the same {n} variables (time-series observer)"),
+        "libcosim_norec": ("OSP libcosim, no observer", "nothing"),
+        "fmpy_ssp": ("FMPy `simulate_ssp`", "every connector of the system (it always does)"),
+        "container": ("container FMU in `fmpy.simulate_fmu`", f"the {n} variables as container outputs, every {h}"),
+    }
+
+
+def section_peers(results: dict) -> tuple[str, dict]:
+    peers = results.get("peers", {})
+    if "error" in peers:
+        return f"## 1. Our harness against the peer tools\n\nNot measured: {peers['error']}\n", {}
+    s = peer_summary(peers)
+    ctx = context(results)
+    rows = []
+    for key, (label, recording) in _tools(ctx).items():
+        if key not in s and key not in peers.get("errors", {}):
+            continue  # not part of this configuration
+        if key not in s:
+            reason = peers["errors"][key]
+            rows.append([label, recording, "–", "–", "–", "–", "–", "–", "–", f"failed: {reason.splitlines()[0][:160]}"])
+            continue
+        r = s[key]
+        base = s.get(_COMPARED_WITH[key])
+        ratio = r["best"] / base["best"] if base else math.nan
+        cpu_ratio = r["cpu"] / base["cpu"] if base else math.nan
+        own = key in ("harness", "harness_norec")
+        rows.append([label, recording, fmt(r["best"]), f"{fmt(r['median'])} ({fmt(r['worst'], 0)})", fmt(r["cpu"]),
+                     fmt(r["setup"], 2),
+                     fmt(r["process_wall"], 2), "1" if own else f"**{ratio:.2f}x**",
+                     "1" if own else f"{cpu_ratio:.2f}x", fmt((r.get("rms_z5") or math.nan) * 1e3, 4)])
+    text = [
+        "## 1. Our harness against the peer tools (same system, same FMUs)",
+        "",
+        f"The `paper` scenario's active system (road, plant, LQG controller), exported with "
+        f"`harness.ssp.export_ssp(harness.run.system_for(scenario, \"lqg\"), path)`, run by each tool for "
+        f"{peers['stop_time']:g} s at h = {peers['step'] * 1e3:g} ms ({peers['steps']} steps). Each run is its own "
+        f"subprocess; the tools take turns, {max((v['n'] for v in s.values()), default=0)} runs each. "
+        "*Run phase* is the stepping after initialization (ours: observers.start to finish; libcosim: "
+        "`simulate_until` after a first `step()`, which initializes, scaled to all steps; FMPy tools: from the last "
+        "`fmi2ExitInitializationMode` to the first `fmi2Terminate`). *Setup* is extraction, loading, "
+        "instantiation and initialization (LQG design, road synthesis); *process* adds interpreter start-up and "
+        "imports. The ratio compares run phases per step with our harness recording the same way "
+        "(libcosim without observer against our harness without recorder). *CPU* is the process's CPU time "
+        "(all threads) in the run phase: on this shared machine wall time includes time spent descheduled.",
+        "",
+        table(["tool", "records", "run phase µs/step (best)", "median (worst)", "CPU µs/step (best)", "setup s",
+                "process s",
+                "wall-time ratio (tool / ours)", "CPU ratio", "RMS z5 [mm]"], rows),
+        "",
+        "libcosim's time per step was bimodal in our runs on this machine: a whole run took either about 140 or "
+        "about 290 µs per step with the current FMUs (see *worst*), with or without `OPENBLAS_NUM_THREADS=1`. It "
+        "calls the FMUs from its worker threads, so every FMU call moves pythonfmu's GIL between threads; what "
+        "selects the mode we did not find. The ratio uses each tool's best run (libcosim's fast mode, the "
+        "comparison least favourable to us). Our master is single-threaded and varies much less.",
+        "",
+        "The RMS body heave over the run is a check that every tool ran the same system "
+        "(libcosim, FMPy's `simulate_ssp` and the container exchange values Jacobi-style, our harness "
+        "Gauss-Seidel, hence the small differences).",
+    ]
+    notes = []
+    if "fmpy_ssp" in s:
+        notes.append("FMPy's `simulate_ssp` ignores the SSD's parameter bindings and cannot set String "
+                     "variables; the benchmark passes the bindings as its `parameter_set` and teaches its "
+                     "`set_value` String and Boolean, so that it runs the same system (road profile "
+                     "`white_noise`). It gets and sets one variable per call and advances time with "
+                     "`time += step`.")
+    if "container" in s:
+        notes.append("The container FMU (fmu-manipulation-toolbox 2.0, `AssemblyNode.make_fmu`) hosts our "
+                     "pythonfmu FMUs: its C runtime loads them inside FMPy's Python process, where libpython "
+                     "is already loaded. It is built from the same system with the toolbox's Python API "
+                     "(its .ssp reader takes the connections but not the parameter bindings, so the parameter "
+                     "values are given as start values); it runs its FMUs in its default mode, in one thread.")
+    elif "container" in peers.get("errors", {}):
+        notes.append("The container FMU could not run our FMUs: " + peers["errors"]["container"][:500])
+    if notes:
+        text += [""] + [f"- {n}" for n in notes]
+    return "\n".join(text) + "\n", s
+
+
+def section_monolithic(results: dict) -> str:
+    m = results.get("monolithic", {})
+    if "monolithic" not in m:
+        return f"## 2. The cost of the FMI boundary\n\nNot measured: {m.get('error', 'not run')}\n"
+    steps = m["monolithic"]["steps"]
+    ctx = context(results)
+    mono, har = us(m["monolithic"]["run_phase"], steps), us(m["harness"]["run_phase"], steps)
+    rows = [["monolithic loop (`Plant.step`, `LqgRuntime.sample`, `RoadProfile.elevations`, `Plant.outputs`)",
+             fmt(mono), "1"],
+            ["our harness, three FMUs", fmt(har), f"{har / mono:.2f}x"]]
+    return "\n".join([
+        "## 2. The cost of the FMI boundary: harness against a monolithic loop",
+        "",
+        f"The same model code called directly in one Python loop (no FMI), in the master's Gauss-Seidel data "
+        f"flow, recording the same {ctx['n_record']} variables into a preallocated array, against the harness; both in one "
+        f"process each, best of {results['config']['inprocess_repeats']}, {m['stop_time']:g} s at {ctx['step_ms']}.",
+        "",
+        table(["loop", "µs per step", "ratio"], rows),
+        "",
+        f"The FMI boundary (ctypes, pythonfmu's C++ glue, our FMU adapters and the master) costs "
+        f"{har - mono:.1f} µs per step, {100 * (har - mono) / har:.0f} % of the harness's time. "
+        + ("The two recordings are identical, value for value: the FMUs run the same code in the same order "
+           "(the loop even follows the road FMU's clock, which ends a step at its previous end plus h, not at "
+           "t0 + (k+1) h; the two can differ in the last bit)." if m["max_abs_difference"] == 0.0 else
+           f"The two recordings differ by up to {m['max_abs_difference']:.3g} (in `{m['worst_column']}`)."),
+    ]) + "\n"
+
+
+def section_breakdown(results: dict) -> tuple[str, dict]:
+    bd = results.get("breakdown", {})
+    if "breakdown" not in bd:
+        return f"## 3. Where the time goes\n\nNot measured: {bd.get('error', 'not run')}\n", {}
+    b = bd["breakdown"]
+    t = breakdown_table(b)
+    steps = b["steps"]
+    rows = [[label, fmt(us(sec, steps), 2), f"{100 * sec / t['total']:.1f} %"] for label, sec in t["categories"]]
+    rows.append(["**total (instrumentation overhead removed)**", f"**{fmt(us(t['total'], steps), 1)}**", "100 %"])
+    lines = [
+        "## 3. Where the time goes",
+        "",
+        f"One `paper` active run ({b['steps']} steps), instrumented: the raw ctypes functions the master calls are "
+        f"wrapped with timers, and so are the Python methods (`do_step`, `get_real`, `set_real`, ...) of each "
+        f"FMU's slave object that pythonfmu's C++ code calls (the FMUs run in this interpreter). A call's time minus "
+        f"the slave method's time is the FMI boundary (ctypes and pythonfmu's C++ glue: GIL, building Python lists, "
+        f"its log buffer); the run phase minus all FMU calls is the master. The timers' own cost, calibrated in the "
+        f"same process ({b['calibration']['outer'] * 1e9:.0f} ns and {b['calibration']['inner'] * 1e9:.0f} ns per "
+        f"call), is removed. Fastest of {results['config']['inprocess_repeats']} instrumented runs: "
+        f"{us(b['run_phase'], steps):.1f} µs/step instrumented, {us(b['run_phase_plain'], steps):.1f} µs/step plain.",
+        "",
+        table(["where", "µs per step", "share"], rows),
+        "",
+        f"Summary: the FMUs' own Python code {100 * t['fmu_python_share']:.0f} %, the FMI boundary "
+        f"{100 * t['boundary_share']:.0f} % ({t['calls_per_step']:.0f} FMI calls per step), the master "
+        f"{100 * t['master_share']:.0f} %.",
+    ]
+    floor = bd.get("floor", {}).get("rows")
+    if floor:
+        lines += ["", "### Per-call cost", "",
+                  "Raw ctypes calls in a loop (best of 5): an FMU built with pythonfmu whose methods do nothing "
+                  "(the floor of pythonfmu's glue), and ours with the variable lists the master exchanges in the "
+                  "shipped system. The first get after a step pays for computing the outputs.", "",
+                  table(["FMU", "call", "µs"], [[r["fmu"], r["call"], fmt(r["seconds"] * 1e6, 2)] for r in floor])]
+    model = bd.get("model", {}).get("rows")
+    if model:
+        lines += ["", "### The model code alone", "",
+                  "The model code one macro step runs, called directly with numpy arrays as inputs (CPU µs per call, "
+                  "best of 7 loops; the FMUs pass lists of floats and use `Plant.output_list`), and a "
+                  "prototype of the LQG sample with its matrices combined: one product gives the a-posteriori "
+                  "estimate and the force, a second the next a-priori estimate (same law, different rounding).", "",
+                  table(["call", "µs"], [[r["call"], fmt(r["seconds"] * 1e6, 2)] for r in model])]
+    bounds = _bounds(bd, t)
+    t["floor_us"] = _floorus(bd, t)
+    if bounds:
+        lines += ["", "### What bounds the time per step", "", bounds]
+    prof = bd.get("profile")
+    if prof and "unavailable" in prof:
+        lines += ["", "### Profile", "", f"Not measured: {prof['unavailable']}."]
+    elif prof:
+        flat = [r for r in prof["flat"] if r["share"] >= 0.005]
+        lines += ["", "### Profile (pyinstrument, run phase only)", "",
+                  f"{prof['steps']} steps of the `paper` active loop, sampled every {prof.get('interval', 5e-4) * 1e3:g} ms (the profiler roughly doubles "
+                  "the run time). The FMUs' Python code appears under the bundled package names (`fullcar_<hash>`, "
+                  "one per FMU). A function's own time includes the C code it calls: for the master's `_step_loop`, "
+                  "`_get_outputs` and `_set_inputs` that is the ctypes call into the FMU and pythonfmu's C++ glue "
+                  "(until the FMU's Python code starts). Functions by own time (over 0.5 %):", "",
+                  table(["own time", "share", "function", "where"],
+                         [[f"{r['seconds'] * 1e3:.1f} ms", f"{100 * r['share']:.1f} %", f"`{r['function']}`",
+                           f"`{r['file']}:{r['line']}`"] for r in flat]),
+                  "", "Call tree (frames over 2 %):", "", "```text", _trim(prof["tree"], 90), "```"]
+    return "\n".join(lines) + "\n", t
+
+
+def _floorus(bd: dict, t: dict) -> float:
+    """µs per step that the model code alone and pythonfmu's per-call floor take (NaN if unmeasured)."""
+    floor = [r["seconds"] for r in bd.get("floor", {}).get("rows", []) if r["fmu"].startswith("no-op")]
+    model = {r["call"].split(" (")[0]: r["seconds"] for r in bd.get("model", {}).get("rows", [])}
+    if not floor or not model:
+        return math.nan
+    physics = sum(model.get(k, 0.0) for k in ("Plant.step", "Plant.outputs", "LqgRuntime.sample",
+                                               "RoadProfile.elevations"))
+    return (t["calls_per_step"] * statistics.mean(floor) + physics) * 1e6
+
+
+def _bounds(bd: dict, t: dict) -> str:
+    """A floor estimate for this architecture from the per-call and model tables."""
+    floor = {r["call"]: r["seconds"] for r in bd.get("floor", {}).get("rows", []) if r["fmu"].startswith("no-op")}
+    model = {r["call"].split(" (")[0]: r["seconds"] for r in bd.get("model", {}).get("rows", [])}
+    b = bd.get("breakdown")
+    if not floor or not model or not b:
+        return ""
+    per_call = statistics.mean(floor.values())
+    calls = t["calls_per_step"]
+    physics = sum(model.get(k, 0.0) for k in ("Plant.step", "Plant.outputs", "LqgRuntime.sample",
+                                               "RoadProfile.elevations"))
+    measured = us(b["run_phase_plain"], b["steps"])
+    boundary = calls * per_call * 1e6
+    saving = model.get("LqgRuntime.sample", 0.0) - model.get("the same sample with combined matrices", 0.0)
+    return (f"A macro step of the active loop makes {calls:.0f} FMI calls; pythonfmu's floor is about "
+            f"{per_call * 1e6:.1f} µs per call (the no-op FMU), so the FMI boundary cannot cost less than "
+            f"~{boundary:.0f} µs per step. The model code itself (plant RK4 step, its outputs, the LQG sample, the "
+            f"road) costs ~{physics * 1e6:.0f} µs per step called directly. Together ~{boundary + physics * 1e6:.0f} µs "
+            f"of the {measured:.0f} µs measured per step (plain run, section 3) are fixed by this architecture "
+            "(Python FMUs behind pythonfmu's C++ glue); the rest is our FMU adapters (binding, cores) and the "
+            "master. The master already makes the fewest calls FMI allows here (one doStep per component, one "
+            "set per target, one get per component and type). The remaining lever is in the model code: the "
+            f"LQG sample with combined matrices (table above, ~{saving * 1e6:.0f} µs per step).")
+
+
+def _trim(text: str, max_lines: int) -> str:
+    lines = [line.rstrip() for line in text.strip("\n").splitlines()]
+    # drop pyinstrument's banner
+    while lines and (not lines[0].strip() or "_" in lines[0][:6] or lines[0].lstrip().startswith(("/", "Recorded"))):
+        lines.pop(0)
+    if len(lines) > max_lines:
+        lines = lines[:max_lines] + [f"... ({len(lines) - max_lines} more lines)"]
+    return "\n".join(lines)
+
+
+def section_scaling(results: dict) -> tuple[str, dict]:
+    sc = results.get("scaling", {})
+    if "error" in sc or not sc:
+        return f"## 4./5. Real-time factor and scaling\n\nNot measured: {sc.get('error', 'not run')}\n", {}
+    facts: dict[str, Any] = {}
+    ctx = context(results)
+    n, h = ctx["n_record"], ctx["step_ms"]
+    lines = [f"## 4. Real-time factor of the `paper` loop (h = {h}, {n} variables recorded every {h})", ""]
+    rows = []
+    for label, points in (("", sc.get("rtf", [])), (" with `OPENBLAS_NUM_THREADS=1`", sc.get("rtf_single_blas", []))):
+        for p in points:
+            rtf = p["stop_time"] / p["best"]
+            if not label:
+                facts[f"rtf_{p['value']}"] = rtf
+            rows.append([p["value"] + label, f"{p['stop_time']:g}", fmt(us(p["best"], p["steps"])),
+                         f"**{fmt(rtf)}**" if not label else fmt(rtf), fmt(p["stop_time"] / p["median"]),
+                         fmt(p["stop_time"] / p["cpu"]) if "cpu" in p else "–",
+                         fmt(p["stop_time"] / p["total_best"])])
+    lines += [table(["controller", "simulated s", "µs per step", "real-time factor (run phase, best)", "(median)",
+                      "(CPU time)", "including setup"], rows), "",
+              "The run phase starts after initialization; *including setup* adds loading, instantiating and "
+              "initializing the three FMUs (the LQG design), once per run. The target is the first LQG row (the "
+              "defaults a user gets). With OpenBLAS limited to one thread (the last rows; Dask's workers run so) "
+              "the active loop loses the stalls that follow the LQG design: OpenBLAS's worker threads, woken by "
+              "the design's matrix products, compete for the two cores with the stepping for about the first "
+              "two seconds (the median step time is unchanged, the mean over 250 steps reaches 2-2.5 times it), ~30-40 ms per run.", ""]
+    lines += ["## 5. Scaling", "",
+              "The active `paper` loop, run by the harness in one process (best of "
+              f"{results['config']['inprocess_repeats']} runs per point), with `OPENBLAS_NUM_THREADS=1` so that the "
+              "stalls after the LQG design (section 4) do not blur the slopes.", "", "### Cost against stop time", ""]
+    pts = sc.get("stop_time", [])
+    if len(pts) >= 2:
+        fit = linear_fit([p["stop_time"] for p in pts], [p["best"] for p in pts])
+        facts["fit"] = fit
+        lines += [table(["stop time s", "steps", "run phase s (best)", "µs per step"],
+                         [[f"{p['stop_time']:g}", p["steps"], fmt(p["best"], 3), fmt(us(p["best"], p["steps"]))]
+                          for p in pts]), "",
+                  f"Least squares: run phase = {fit['a'] * 1e3:.1f} ms + {fit['b']:.4f} s per simulated s "
+                  f"({fit['b'] * 1e3:.1f} µs per {h} step); r² = {fit['r2']:.5f}, largest residual "
+                  f"{100 * fit['max_rel_residual']:.1f} % of its point: linear.", ""]
+    pts = sc.get("variables", [])
+    if pts:
+        base = pts[0]
+        lines += ["### Cost against recorded variables", "",
+                  f"{pts[0]['stop_time']:g} s, recording every {h}; the variables are taken in order from the "
+                  f"scenario's {n}, then the other plant outputs, then the road's.", "",
+                  table(["variables", "µs per step", "vs none"],
+                         [[p["value"], fmt(us(p["best"], p["steps"])),
+                           f"+{us(p['best'] - base['best'], p['steps']):.1f} µs"] for p in pts]), ""]
+    pts = sc.get("interval", [])
+    if pts:
+        lines += ["### Cost against output interval", "",
+                  f"{pts[0]['stop_time']:g} s, the scenario's {n} variables.", "",
+                  table(["output interval ms", "rows", "µs per step"],
+                         [[f"{p['value'] * 1e3:g}", p["rows"], fmt(us(p["best"], p["steps"]))] for p in pts]), ""]
+    pts = sc.get("memory", [])
+    if pts:
+        growth = [p["growth"] for p in pts]
+        flat = max(growth) - min(growth) <= MEMORY_FLAT_BYTES
+        facts["memory_flat"] = flat
+        facts["memory_spread"] = max(growth) - min(growth)
+        lines += ["### Memory against stop time", "",
+                  f"Recording the {n} variables every {h} into the recorder's preallocated buffer. *Run-phase peak* "
+                  "is tracemalloc's peak during the stepping above what was allocated when it started (the buffer "
+                  "is allocated at `observers.start`, before); *retained* is what was still allocated at the end "
+                  "of the run phase. Peak RSS is the process's high-water mark after the run (the runs go in "
+                  "this order in one process).", "",
+                  table(["stop time s", "rows", "buffer KiB", "run-phase peak KiB", "retained KiB", "peak RSS MiB"],
+                         [[f"{p['stop_time']:g}", p["rows"], fmt(p["buffer"] / 1024), fmt(p["growth"] / 1024),
+                           fmt(p["retained"] / 1024), fmt(p["rss_kib"] / 1024)] for p in pts]), "",
+                  f"The run-phase peak varies by {facts['memory_spread'] / 1024:.1f} KiB over the stop times: "
+                  + (f"flat; the only memory that grows with stop time is the preallocated buffer "
+                     f"({pts[-1]['buffer'] / pts[-1]['rows']:.0f} bytes per row: the time and the recorded columns)."
+                     if flat else "NOT flat."), ""]
+    return "\n".join(lines) + "\n", facts
+
+
+def section_sweep(results: dict) -> str:
+    sw = results.get("sweep", {})
+    if not sw.get("available"):
+        return "\n".join([
+            "## 6. Sweep throughput (placeholder)",
+            "",
+            f"**Not measured:** {sw.get('reason', sw.get('error', 'not run'))}. The full configuration runs a "
+            "`harness.sweep` sweep of `paper` points on a Dask `LocalCluster` with 1 and 2 workers and reports the "
+            "throughput, the scaling efficiency and a paper estimate for 64 cores.",
+        ]) + "\n"
+    rows, steady = [], {}
+    for run in sw["runs"]:
+        times = sorted(run["point_times"])
+        # each worker's first point also imports and extracts the FMUs: the steady cost is the median
+        steady[run["workers"]] = statistics.median(times) if times else math.nan
+        rows.append([run["workers"], run["points"], run["ok"], fmt(run["wall"], 1),
+                     fmt(60 * run["points"] / run["wall"], 1), fmt(steady[run["workers"]], 2),
+                     fmt(60 * run["workers"] / steady[run["workers"]], 1),
+                     f"{run.get('load_before', math.nan):.2f} / {run.get('load_after', math.nan):.2f}"])
+    one, two = steady.get(1), steady.get(2)
+    by_wall = {r["workers"]: r["points"] / r["wall"] for r in sw["runs"]}
+    eff_wall = by_wall[2] / (2 * by_wall[1]) if 1 in by_wall and 2 in by_wall else math.nan
+    eff = one / two if one and two else math.nan
+    per_worker = 60 / one if one else math.nan
+    lines = [
+        "## 6. Sweep throughput (Dask `LocalCluster`, `harness.sweep.run_sweep`)",
+        "",
+        f"A sweep of {sw['runs'][0]['points']} `paper` points (LQG, q1 varied), {sw['stop_time']:g} s each at "
+        f"{context(results)['step_ms']}, run by `harness.sweep.run_sweep` with "
+        f"{' and then '.join(str(r['workers']) for r in sw['runs'])} single-threaded worker processes on this "
+        f"{context(results)['cores']}-core machine. "
+        "*Wall* includes starting the cluster and each worker's first import of the FMUs; *per point* is the median "
+        "of the points' own wall times (instantiation, LQG design, the run, metrics).",
+        "",
+        table(["workers", "points", "ok", "wall s", "points/min (wall)", "s per point (median)",
+                "points/min (steady)", "load average before / after"], rows),
+        "",
+        "Dask starts its worker processes with `OPENBLAS_NUM_THREADS=1` (its `pre-spawn-environ` default), so "
+        "each worker is one thread. The load average is the machine's (other work shares these 2 cores): a "
+        "second worker only helps as far as a second core is free.",
+        "",
+        f"Scaling efficiency with 2 workers: {100 * eff:.0f} % in steady state (per-point time with 1 worker / with "
+        f"2), {100 * eff_wall:.0f} % by wall time including cluster start-up. On paper, a 64-core cluster of "
+        f"single-threaded workers gives 64 x {per_worker:.1f} points/min x the efficiency: "
+        f"{64 * per_worker:,.0f} points/min at perfect scaling, {64 * per_worker * min(eff, 1.0):,.0f} at the "
+        "efficiency measured here, at this machine's per-core speed. On a dedicated cluster the efficiency should "
+        "be near 1: the points are independent, the scheduler costs ~1 ms per task against ~0.2 s per point, and "
+        "the driver only appends one CSV row per finished point.",
+    ]
+    return "\n".join(lines) + "\n"
