@@ -25,3 +25,39 @@ class InitializationError(HarnessError, RuntimeError):
 
 class ScenarioError(HarnessError, ValueError):
     """A scenario or sweep file is invalid (the key and the file in the message)."""
+
+
+class ArchiveError(SystemStructureError):
+    """An archive (``.fmu``, ``.ssp``) is refused: over a size, count or ratio limit, an unsafe
+    member name, or a member that fails its CRC check (the archive, member and limit in the message)."""
+
+
+class CacheError(HarnessError, OSError):
+    """No private folder to unpack archives into, or unpacking into it failed (each place tried
+    and why in the message)."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by a signal (SIGINT, SIGTERM or SIGHUP), between two macro steps.
+
+    A KeyboardInterrupt, so whatever cleans up after Ctrl-C cleans up after it too.
+
+    Attributes
+    ----------
+    signum : int
+        The signal's number.
+    exit_code : int
+        ``128 + signum``, the exit status a shell reports for a process ended by that signal.
+    """
+
+    def __init__(self, signum: int, message: str | None = None) -> None:
+        super().__init__(message or f"interrupted by signal {signum}")
+        self.signum = int(signum)
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+    def __reduce__(self):
+        # keep signum through pickling (results and errors cross process boundaries in sweeps)
+        return (type(self), (self.signum, str(self)))

@@ -11,7 +11,11 @@ drives every FMU through the same lifecycle::
     -> fmi2Terminate -> fmi2FreeInstance -> observers.finish
 
 Terminate and free happen on every path, also after an error; a cleanup error never
-hides the error that caused it. Exceptions, as FMI 2.0 demands: after fmi2Error an
+hides the error that caused it. SIGINT, SIGTERM and SIGHUP during a run stop it between
+two macro steps through the same path (:class:`~harness.errors.RunInterrupted`, which
+carries the signal number). FMUs are unpacked, once per content, into the private cache
+of :mod:`harness.archives` (a per-user folder, not one per run in the temporary directory),
+after their archives pass its size and name checks. Exceptions, as FMI 2.0 demands: after fmi2Error an
 instance is freed without fmi2Terminate, and after fmi2Fatal no function is called on
 any instance of that FMU again (they are abandoned, their library stays loaded).
 
@@ -59,16 +63,13 @@ Example
 """
 from __future__ import annotations
 
-import atexit
 import ctypes
 import heapq
 import itertools
 import logging
 import math
 import os
-import shutil
 import signal
-import tempfile
 import threading
 import time as _time
 import zipfile
@@ -92,7 +93,9 @@ from fmpy.fmi2 import (
 )
 from fmpy.model_description import ModelDescription, ValidationError, read_model_description
 
-from .errors import AlgebraicLoopError, FmuError, InitializationError, ScenarioError, SystemStructureError
+from .archives import check_archive, unpack
+from .errors import (AlgebraicLoopError, ArchiveError, CacheError, FmuError, InitializationError, RunInterrupted,
+                     ScenarioError, SystemStructureError)
 from .system import Component, Connection, System
 
 if TYPE_CHECKING:
@@ -289,30 +292,36 @@ def _file_key(path: Path) -> tuple:
 
 
 def load_model_description(path: str | os.PathLike) -> ModelDescription:
-    """The FMU's model description, read once per file version (path + mtime + size)."""
+    """The FMU's model description, read once per file version (path + mtime + size).
+
+    The archive is checked against :data:`harness.archives.DEFAULT_LIMITS` first, so a
+    compressed bomb is refused (:class:`~harness.errors.ArchiveError`) before anything in it
+    is decompressed.
+    """
     key = _file_key(Path(path))
     with _cache_lock:
         md = _model_descriptions.get(key)
         if md is None:
+            check_archive(path)
             md = read_model_description(str(path))
             _model_descriptions[key] = md
         return md
 
 
 def _extract(path: Path) -> str:
+    """The FMU unpacked into the private cache (:func:`harness.archives.unpack`), once per file version.
+
+    The cache is content-addressed and checked against the archive before use; it lives
+    outside the temporary directory when it can and persists between runs, so a run that
+    ends (or is ended by a signal) leaves no unpacked copy behind in the temporary directory.
+    """
     key = _file_key(path)
     with _cache_lock:
         unzipdir = _extracted.get(key)
         if unzipdir is None or not os.path.isdir(unzipdir):
-            unzipdir = fmpy.extract(str(path), tempfile.mkdtemp(prefix=f"fmu_{path.stem}_"))
-            _extracted[key] = str(unzipdir)
-        return str(unzipdir)
-
-
-@atexit.register
-def _remove_extracted() -> None:
-    for unzipdir in _extracted.values():
-        shutil.rmtree(unzipdir, ignore_errors=True)
+            unzipdir = str(unpack(path, "fmu"))
+            _extracted[key] = unzipdir
+        return unzipdir
 
 
 # --------------------------------------------------------------------------------------
@@ -337,6 +346,7 @@ class VariableInfo:
     causality: str
     variability: str
     value_reference: int
+    unit: str | None = None  # of the variable, or of its declared type; None: not declared
 
     @property
     def qualified(self) -> str:
@@ -347,6 +357,17 @@ class VariableInfo:
     def group(self) -> str | None:
         """Real, Integer or Boolean: how the value is exchanged (None for String)."""
         return _GROUP_OF_TYPE.get(self.type)
+
+
+_SI_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def _unit_of(variable) -> str | None:
+    """The unit FMI 2.0 gives ``variable``: its own ``unit``, else its declared type's."""
+    unit = getattr(variable, "unit", None)
+    if unit is None and variable.declaredType is not None:
+        unit = getattr(variable.declaredType, "unit", None)
+    return unit or None
 
 
 class _ComponentModel:
@@ -360,9 +381,15 @@ class _ComponentModel:
         self.multiple = component.step_multiple
         self.variables: dict[str, VariableInfo] = {
             v.name: VariableInfo(component.name, v.name, v.type, v.causality or "local",
-                                 v.variability or "continuous", v.valueReference)
+                                 v.variability or "continuous", v.valueReference, _unit_of(v))
             for v in md.modelVariables
         }
+        # unit name -> its SI definition (exponents, factor, offset), for units that give one
+        self.base_units: dict[str, tuple] = {}
+        for u in md.unitDefinitions:
+            b = u.baseUnit
+            if b is not None:
+                self.base_units[u.name] = (tuple(getattr(b, k) for k in _SI_BASE), b.factor, b.offset)
         inputs = [v.name for v in md.modelVariables if v.causality == "input"]
         # FMI 2.0: an output without a dependencies attribute depends on every input.
         # Only inputs matter for feedthrough; dependencies on states are dropped.
@@ -381,27 +408,56 @@ class _ComponentModel:
         return input_ in self.dependencies.get(output, ())
 
 
+_INT32 = (-(2**31), 2**31 - 1)
+
+
 def _coerce(value: Any, type_: str) -> Any:
-    """``value`` as the Python value FMI type ``type_`` takes; ValueError if it does not fit."""
+    """``value`` as the Python value FMI type ``type_`` takes; ValueError if it does not fit.
+
+    What reaches an FMU through ctypes must fit its C type exactly, or ctypes changes it without
+    a word: an Integer (and an Enumeration) must be in int32 range (``4294967301`` would arrive
+    as ``5``), a Boolean is ``True``/``False`` or the integers 0 and 1, a Real is finite (an FMU
+    input or parameter that is NaN or infinite has no meaning), a String holds no NUL (C would
+    cut it there) and is valid UTF-8.
+    """
     if type_ == "Real":
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
             raise ValueError(f"expected a Real (number), got {value!r}")
-        return float(value)
+        try:
+            number = float(value)
+        except OverflowError:
+            raise ValueError(f"the Real {value!r} is beyond the range of a double") from None
+        if not math.isfinite(number):
+            raise ValueError(f"expected a finite Real, got {value!r}")
+        return number
     if type_ in ("Integer", "Enumeration"):
         if isinstance(value, (bool, np.bool_)):
             raise ValueError(f"expected an Integer, got {value!r}")
         if isinstance(value, (int, np.integer)):
-            return int(value)
-        if isinstance(value, (float, np.floating)) and float(value).is_integer():
-            return int(value)
-        raise ValueError(f"expected an Integer, got {value!r}")
+            number = int(value)
+        elif isinstance(value, (float, np.floating)) and float(value).is_integer():
+            number = int(value)
+        else:
+            raise ValueError(f"expected an Integer, got {value!r}")
+        if not _INT32[0] <= number <= _INT32[1]:
+            raise ValueError(f"the {type_} value {number} is outside the 32-bit range "
+                             f"[{_INT32[0]}, {_INT32[1]}] of FMI 2.0")
+        return number
     if type_ == "Boolean":
-        if isinstance(value, (bool, np.bool_)) or value in (0, 1):
+        if isinstance(value, (bool, np.bool_)):
             return bool(value)
-        raise ValueError(f"expected a Boolean, got {value!r}")
+        if isinstance(value, (int, np.integer)) and value in (0, 1):
+            return bool(value)
+        raise ValueError(f"expected a Boolean (true, false, 0 or 1), got {value!r}")
     if type_ == "String":
         if not isinstance(value, str):
             raise ValueError(f"expected a String, got {value!r}")
+        if "\x00" in value:
+            raise ValueError(f"the String {value!r} holds a NUL character, where C would cut it")
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:
+            raise ValueError(f"the String {value!r} is not valid Unicode (it cannot be UTF-8)") from None
         return value
     raise ValueError(f"variables of type {type_} are not supported")
 
@@ -411,12 +467,11 @@ def _coerce(value: Any, type_: str) -> Any:
 # --------------------------------------------------------------------------------------
 
 
-def _fmi_version(zf: zipfile.ZipFile) -> str | None:
+def _fmi_version(xml) -> str | None:
     """The root's fmiVersion, read before FMPy validates against the schema of that version."""
     try:
-        with zf.open("modelDescription.xml") as xml:
-            for _, element in ElementTree.iterparse(xml, events=("start",)):
-                return element.get("fmiVersion")
+        for _, element in ElementTree.iterparse(xml, events=("start",)):
+            return element.get("fmiVersion")
     except ElementTree.ParseError:
         return None
     return None
@@ -429,17 +484,19 @@ def _check_fmu_file(comp: Component) -> tuple[ModelDescription | None, list[str]
         return None, [f"{where}: FMU file {str(path)!r} does not exist"]
     if not zipfile.is_zipfile(path):
         return None, [f"{where}: {str(path)!r} is not an FMU (not a zip archive)"]
-    with zipfile.ZipFile(path) as zf:
-        names = set(zf.namelist())
-        if "modelDescription.xml" not in names:
-            return None, [f"{where}: {str(path)!r} has no modelDescription.xml"]
-        try:
-            corrupt = zf.testzip()
-        except (zipfile.BadZipFile, OSError, EOFError) as exc:
-            corrupt = f"({exc})"
-        if corrupt is not None:
-            return None, [f"{where}: {str(path)!r} is a corrupt archive: member {corrupt} fails its CRC check"]
-        version = _fmi_version(zf)
+    try:
+        # sizes and names from the zip's directory only: a bomb is refused undecompressed
+        names = {info.filename for info in check_archive(path)}
+    except ArchiveError as exc:
+        return None, [f"{where}: {exc}"]
+    if "modelDescription.xml" not in names:
+        return None, [f"{where}: {str(path)!r} has no modelDescription.xml"]
+    try:
+        unzipdir = _extract(path)  # checks every member's CRC as it unpacks
+    except ArchiveError as exc:
+        return None, [f"{where}: {exc}"]
+    with open(Path(unzipdir, "modelDescription.xml"), "rb") as xml:
+        version = _fmi_version(xml)
     if version is None:
         return None, [f"{where}: the modelDescription.xml of {str(path)!r} is not XML with an fmiVersion"]
     if version != "2.0":
@@ -503,7 +560,22 @@ def _check_connection(con: Connection, models: dict[str, _ComponentModel], names
                             f"but {tgt.qualified} is {tgt.type}")
         elif src.group is None:
             problems.append(f"connection {con}: {src.type} connections are not supported")
+        elif not _same_unit(src, models[con.source], tgt, models[con.target]):
+            problems.append(f"connection {con}: unit mismatch, {src.qualified} is in {src.unit!r} "
+                            f"but {tgt.qualified} is in {tgt.unit!r} (the master does not convert units)")
     return problems
+
+
+def _same_unit(a: VariableInfo, model_a: _ComponentModel, b: VariableInfo, model_b: _ComponentModel) -> bool:
+    """Whether a value in ``a``'s unit means the same in ``b``'s (a missing unit matches any).
+
+    Two unit names are the same unit when they are equal, or when both FMUs define them with
+    the same SI base unit, factor and offset (``N`` and ``kg.m/s2``).
+    """
+    if a.unit is None or b.unit is None or a.unit == b.unit:
+        return True
+    base_a, base_b = model_a.base_units.get(a.unit), model_b.base_units.get(b.unit)
+    return base_a is not None and base_a == base_b
 
 
 def _build_models(system: System) -> tuple[dict[str, _ComponentModel], list[str]]:
@@ -537,9 +609,12 @@ def _build_models(system: System) -> tuple[dict[str, _ComponentModel], list[str]
 def validate_system(system: System) -> list[str]:
     """Every structural problem of ``system``, as readable lines (empty when it is fine).
 
-    Checks FMU files (exist, zip, modelDescription, FMI 2.0 co-simulation, binary for
-    this platform), parameter names, causalities and value types, and connections
-    (components and variables exist, output -> input, equal types, no input driven twice).
+    Checks FMU files (exist, zip, within :data:`harness.archives.DEFAULT_LIMITS`, safe member
+    names, modelDescription, FMI 2.0 co-simulation, binary for this platform; each FMU is
+    unpacked into the private cache, which checks every member's CRC), parameter names,
+    causalities and values (of the variable's type and range: int32, bool, finite Real), and
+    connections (components and variables exist, output -> input, equal types, equal units,
+    no input driven twice).
     Algebraic loops are checked separately, see :func:`find_algebraic_loop`.
     """
     return _build_models(system)[1]
@@ -789,7 +864,9 @@ class _Instance:
         md = self.model.md
         try:
             unzipdir = self.library = _extract(self.model.path)
-        except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        except CacheError:
+            raise
+        except (ArchiveError, zipfile.BadZipFile, OSError, EOFError) as exc:
             raise FmuError(f"component {self.name!r}: cannot extract {str(self.model.path)!r}: {exc}") from exc
         try:
             self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
@@ -1150,7 +1227,7 @@ class _Run:
         self.period = math.lcm(*[i.multiple for i in self.instances.values()])
         self.plans: dict[int, _Plan] = {}
         self.time = self.settings.start_time
-        self.interrupted = False  # set by the SIGINT handler, checked between macro steps
+        self.interrupted = 0  # the signal number the handler caught; checked between macro steps
         self.steps_taken = 0
 
     def add_reader(self, variables: list[VariableInfo], every: int | None = None) -> ValueReader:
@@ -1284,9 +1361,10 @@ class _Run:
             self.instances[event.component].set_value(var, value, t)
 
     def check_interrupt(self) -> None:
-        """Raise KeyboardInterrupt if Ctrl-C was pressed since the run started."""
+        """Raise RunInterrupted if SIGINT, SIGTERM or SIGHUP came since the run started."""
         if self.interrupted:
-            raise KeyboardInterrupt("interrupted (SIGINT) at t = %r" % (self.time,))
+            signum = self.interrupted
+            raise RunInterrupted(signum, f"interrupted ({_signal_name(signum)}) at t = {self.time!r}")
 
     def close(self) -> list[BaseException]:
         errors: list[BaseException] = []
@@ -1300,28 +1378,53 @@ class _Run:
         return errors
 
 
-def _catch_sigint(run: "_Run"):
-    """Turn Ctrl-C into a flag the step loop checks between FMU calls.
+_INTERRUPT_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
+                           if hasattr(signal, name))
+"""Signals that end a run through its cleanup (:class:`~harness.errors.RunInterrupted`)."""
 
-    The FMUs' Python code runs in this thread: a KeyboardInterrupt raised inside it would
-    become fmi2Fatal (and free the instance). The loop raises it between macro steps
-    instead; a second Ctrl-C interrupts at once. Returns the handler to restore, or None
-    when not in the main thread (signals can only be handled there).
+
+def _signal_name(signum: int) -> str:
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+def _catch_signals(run: "_Run") -> dict[int, Any]:
+    """Turn SIGINT, SIGTERM and SIGHUP into a flag the step loop checks between FMU calls.
+
+    The FMUs' Python code runs in this thread: an exception raised inside it would become
+    fmi2Fatal (and free the instance), and the default action of SIGTERM and SIGHUP ends
+    the process with no cleanup at all (no partial results, instances not freed). The loop
+    raises :class:`~harness.errors.RunInterrupted` between macro steps instead; a second
+    signal interrupts at once. A signal that is ignored (``nohup`` ignores SIGHUP) stays
+    ignored. Returns the handlers to restore, empty when not in the main thread (signals can
+    only be handled there).
     """
     if threading.current_thread() is not threading.main_thread():
-        return None
+        return {}
 
     def handler(signum, frame):
         if run.interrupted:
-            raise KeyboardInterrupt
-        run.interrupted = True
+            raise RunInterrupted(signum, f"interrupted again ({_signal_name(signum)})")
+        run.interrupted = signum
 
-    try:
-        previous = signal.signal(signal.SIGINT, handler)
-    except ValueError:
-        return None
-    # None means a handler installed outside Python: restore the default then
-    return signal.SIG_DFL if previous is None else previous
+    previous: dict[int, Any] = {}
+    for signum in _INTERRUPT_SIGNALS:
+        try:
+            if signal.getsignal(signum) == signal.SIG_IGN:
+                continue
+            before = signal.signal(signum, handler)
+        except (ValueError, OSError):
+            continue
+        # None means a handler installed outside Python: restore the default then
+        previous[signum] = signal.SIG_DFL if before is None else before
+    return previous
+
+
+def _restore_signals(previous: dict[int, Any]) -> None:
+    for signum, handler in previous.items():
+        signal.signal(signum, handler)
 
 
 class Master:
@@ -1429,6 +1532,11 @@ class Master:
         FmuError, InitializationError
             After every instance was terminated and freed and observers were told
             ``finish`` (a Recorder keeps its rows and has ``complete == False``).
+        RunInterrupted
+            SIGINT, SIGTERM or SIGHUP came during the run (``signum`` says which; a
+            KeyboardInterrupt): raised between two macro steps, with the same cleanup.
+            A signal that comes after the last check is raised again, once the handlers
+            the run replaced are back, for them to act on.
         """
         from .observers import Recorder
 
@@ -1436,7 +1544,7 @@ class Master:
         wall = _time.perf_counter()
         started: list[Any] = []
         failure: BaseException | None = None
-        previous_handler = _catch_sigint(run)
+        previous_handlers = _catch_signals(run)
         try:
             run.instantiate()
             run.check_interrupt()
@@ -1451,9 +1559,13 @@ class Master:
             failure = exc
             raise
         finally:
-            if previous_handler is not None:
-                signal.signal(signal.SIGINT, previous_handler)
-            self._finish(run, started, failure, wall)
+            _restore_signals(previous_handlers)
+            try:
+                self._finish(run, started, failure, wall)
+            finally:
+                if run.interrupted and not isinstance(failure, RunInterrupted):
+                    # it came after the last check: give it to the handler it was meant for
+                    signal.raise_signal(run.interrupted)
         return RunResult(self.summary, tuple(o.result() for o in self.observers if isinstance(o, Recorder)))
 
     def _finish(self, run: _Run, started: list, failure: BaseException | None, wall: float) -> None:

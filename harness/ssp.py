@@ -10,7 +10,7 @@ Public API
 ----------
 ``write_ssd(system, path, fmu_source=None)``
     A bare ``.ssd`` whose component sources are paths (relative to the file) or ``file:`` URIs.
-``read_ssd(path, base_dir=None)``, ``read_ssp(path, cache_dir=None)``, ``load_system(path)``
+``read_ssd(path, base_dir=None)``, ``read_ssp(path, cache_dir=None, self_contained=False)``, ``load_system(path)``
     Back to a :class:`~harness.system.System`; ``load_system`` takes ``.ssd``, ``.ssp`` or a
     folder holding ``SystemStructure.ssd``.
 ``export_ssp(system, path)``
@@ -70,7 +70,8 @@ the same as FMPy's) and then read with pyssp-standard. Every problem raises
 XML that is not well formed or not valid SSD, nested systems or signal dictionaries,
 non-FMU components, duplicate component names, a connection to an unknown component or
 to a connector the component does not declare, a connection from a non-output or to a
-non-input, connected connectors of different types, two connections into one input,
+non-input, connected connectors of different types or of different units (unless ``ssd:Units``
+defines both alike), two connections into one input, an ``ssv:Integer`` outside 32 bits,
 parameter bindings with a prefix, a parameter mapping, an ``ssv:Enumeration`` or
 ``ssv:Binary`` value, and a malformed ``org.fullcar.stepping`` annotation. Several
 parameter bindings of one component are merged in document order, later values winning.
@@ -78,7 +79,13 @@ External ``.ssv`` bindings (``source`` attribute, relative to the ``.ssd``) are 
 Component sources resolve relative to ``base_dir`` (default: the ``.ssd`` file's folder);
 ``file:`` URIs are accepted, other URI schemes are not. Existence of the FMU files is not
 checked here; the master checks it when it loads a system. Units on ``ssv:Real`` values are
-not converted (nor compared with the FMU's).
+not converted (nor compared with the FMU's). ``write_ssd`` and ``export_ssp`` refuse a connection
+between FMU variables whose units differ (as the master does).
+
+An ``.ssp`` is checked and unpacked by :mod:`harness.archives` (size, count and ratio limits from
+the zip directory, safe member names, CRCs, a private per-user cache checked against the archive
+before each use). A component or parameter-file reference that leaves the archive is logged as a
+warning on the ``harness.ssp`` logger, or refused with ``read_ssp(..., self_contained=True)``.
 
 Peer tools (checked in ``tests/test_ssp.py``)
 ----------------------------------------------
@@ -99,8 +106,8 @@ pyssp-standard 0.9.1 workarounds
 * ``SSD.__write__`` puts ``DefaultExperiment`` before ``Units``, against the schema's order;
   no ``DefaultExperiment`` is written.
 * ``SSP`` unpacks an archive into a temporary folder it deletes on exit, so :func:`read_ssp`
-  unpacks with :mod:`zipfile` into a persistent, content-addressed cache folder instead (the
-  returned system's FMU paths point into it).
+  unpacks with :func:`harness.archives.unpack` into the persistent, content-addressed private
+  cache instead (the returned system's FMU paths point into it).
 * ``System.check_connections`` fails with ``KeyError`` on an undeclared connector, so the
   connectors of every connection are checked before it is called.
 """
@@ -108,12 +115,11 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import logging
 import math
 import numbers
 import os
 import re
-import shutil
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from functools import lru_cache
@@ -144,7 +150,8 @@ from pyssp_standard.ssv import SSV, SSVElem
 from pyssp_standard.standard import ModelicaStandard
 from pyssp_standard.unit import BaseUnit, Unit, Units
 
-from .errors import SystemStructureError
+from .archives import DEFAULT_LIMITS, ArchiveLimits, check_archive, unpack
+from .errors import ArchiveError, SystemStructureError
 from .system import Component, Connection, ParameterValue, System
 
 __all__ = [
@@ -186,6 +193,8 @@ _XML_INVALID = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff
 
 FmuSource = Callable[[Component], str]
 
+_log = logging.getLogger("harness.ssp")
+
 
 # --------------------------------------------------------------------------------------
 # FMU interfaces
@@ -217,6 +226,12 @@ def _interface(fmu: Path, where: str) -> _Interface:
     if not path.is_file():
         raise SystemStructureError(f"{where}: FMU file {str(path)!r} does not exist")
     stat = path.stat()
+    try:
+        check_archive(path)  # limits first: FMPy would decompress a bomb of a modelDescription.xml
+    except ArchiveError as exc:
+        raise ArchiveError(f"{where}: {exc}") from None
+    except OSError as exc:
+        raise SystemStructureError(f"{where}: cannot read FMU file {str(path)!r}: {exc}") from exc
     try:
         return _read_interface(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
     except Exception as exc:  # FMPy raises plain exceptions on unreadable model descriptions
@@ -282,6 +297,31 @@ def _coerce(value: object, type_: str) -> ParameterValue:
     raise ValueError(f"variables of type {type_} are not supported")
 
 
+def _same_unit(unit_a: str | None, defs_a: dict, unit_b: str | None, defs_b: dict) -> bool:
+    """Whether values in ``unit_a`` mean the same in ``unit_b`` (a missing unit matches any).
+
+    Equal names, or two names both defined (``defs``: name -> SI exponents, factor, offset)
+    the same way.
+    """
+    if unit_a is None or unit_b is None or unit_a == unit_b:
+        return True
+    a, b = defs_a.get(unit_a), defs_b.get(unit_b)
+    return a is not None and a == b
+
+
+def _si_definition(base: BaseUnit | None) -> dict | None:
+    """A pyssp-standard BaseUnit as the dict :class:`_Interface` keeps (defaults left out)."""
+    if base is None:
+        return None
+    definition = {k: float(getattr(base, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+                  if getattr(base, k, None)}
+    if base.factor is not None and float(base.factor) != 1.0:
+        definition["factor"] = float(base.factor)
+    if base.offset is not None and float(base.offset) != 0.0:
+        definition["offset"] = float(base.offset)
+    return definition
+
+
 def _format(value: ParameterValue, type_: str) -> str:
     if type_ == "Real":
         if math.isnan(value):
@@ -301,7 +341,10 @@ def _parse(text: str | None, type_: str) -> ParameterValue:
     if type_ == "Real":
         return float(text.strip())
     if type_ == "Integer":
-        return int(text.strip())
+        number = int(text.strip())
+        if not _INT32[0] <= number <= _INT32[1]:
+            raise ValueError(f"Integer {number} does not fit in 32 bits")
+        return number
     if type_ == "Boolean":
         word = text.strip()
         if word in ("true", "1"):
@@ -421,9 +464,14 @@ def _build(system: System, fmu_source: FmuSource) -> tuple[SspSystem, Units]:
                     f"{where}: {comp_name}.{var_name} must be an {kind}, it is {var.causality}")
             if var.type not in _SSP_TYPES:
                 raise SystemStructureError(f"{where}: {comp_name}.{var_name} has unsupported type {var.type}")
-            types.append(var.type)
-        if types[0] != types[1]:
-            raise SystemStructureError(f"{where}: connects a {types[0]} to a {types[1]}")
+            types.append(var)
+        source, target = types
+        if source.type != target.type:
+            raise SystemStructureError(f"{where}: connects a {source.type} to a {target.type}")
+        if not _same_unit(source.unit, interfaces[conn.source].units, target.unit, interfaces[conn.target].units):
+            raise SystemStructureError(
+                f"{where}: unit mismatch, {conn.source}.{conn.source_variable} is in {source.unit!r} but "
+                f"{conn.target}.{conn.target_variable} is in {target.unit!r}")
         key = (conn.target, conn.target_variable)
         if key in driven:
             raise SystemStructureError(
@@ -601,7 +649,40 @@ def _read_values(ssv: SSVElem, where: str) -> dict[str, ParameterValue]:
     return values
 
 
-def _read_bindings(element: SspComponent, ssd_dir: Path, where: str) -> dict[str, ParameterValue]:
+class _References:
+    """Where the sources of a system read from an archive point: inside it, or not.
+
+    A reference is external when it is a ``file:`` URI, an absolute path, or a relative path
+    that leads out of the unpacked archive (``..``). External references are logged as a
+    warning, or refused when the archive must be self-contained.
+    """
+
+    def __init__(self, archive: Path | None, label: str, self_contained: bool) -> None:
+        self.archive = archive
+        self.label = label
+        self.self_contained = self_contained
+
+    def check(self, source: str, resolved: Path, what: str) -> None:
+        if self.archive is None:
+            return
+        parts = urlsplit(source)
+        external = parts.scheme == "file" or Path(unquote(parts.path)).is_absolute() or len(parts.scheme) == 1
+        if not external:
+            try:
+                resolved.relative_to(self.archive)
+            except ValueError:
+                external = True
+        if not external:
+            return
+        text = (f"{self.label}: {what} refers to {source!r} ({str(resolved)!r}), outside the archive: "
+                "the archive is not self-contained")
+        if self.self_contained:
+            raise SystemStructureError(text)
+        _log.warning("%s", text)
+
+
+def _read_bindings(element: SspComponent, ssd_dir: Path, where: str,
+                   references: _References | None = None) -> dict[str, ParameterValue]:
     values: dict[str, ParameterValue] = {}
     for binding in element.parameter_bindings or []:
         here = f"{where}, <ssd:ParameterBinding>"
@@ -615,6 +696,9 @@ def _read_bindings(element: SspComponent, ssd_dir: Path, where: str) -> dict[str
             if binding.source_base != "SSD":
                 raise SystemStructureError(f"{here}: sourceBase={binding.source_base!r} is not supported")
             ssv_path = _resolve_source(binding.source, ssd_dir, here)
+            if references is not None:
+                references.check(binding.source, ssv_path,
+                                 f"the parameter binding of component {element.name!r}")
             if not ssv_path.is_file():
                 raise SystemStructureError(f"{here}: parameter file {str(ssv_path)!r} does not exist")
             try:
@@ -660,7 +744,8 @@ def _read_stepping(ssp_system: SspSystem, names: Iterable[str], where: str) -> d
     return multiples
 
 
-def _read_ssd_file(path: Path, base_dir: Path | None, label: str) -> System:
+def _read_ssd_file(path: Path, base_dir: Path | None, label: str,
+                   references: _References | None = None) -> System:
     if not path.is_file():
         raise SystemStructureError(f"{label}: no such SSD file")
     try:
@@ -703,13 +788,18 @@ def _read_ssd_file(path: Path, base_dir: Path | None, label: str) -> System:
             raise SystemStructureError(
                 f"{where}: implementation {element.implementation!r}: only co-simulation is supported")
         elements[element.name] = element
+        fmu = _resolve_source(element.source, base, where)
+        if references is not None:
+            references.check(element.source, fmu, f"component {element.name!r}")
         components.append(Component(
             name=element.name,
-            fmu=_resolve_source(element.source, base, where),
-            parameters=_read_bindings(element, ssd_dir, where),
+            fmu=fmu,
+            parameters=_read_bindings(element, ssd_dir, where, references),
         ))
 
     connectors = {(e.name, c.name): c for e in elements.values() for c in e.connectors}
+    unit_definitions = {name: _si_definition(unit.base_unit)
+                        for name, unit in (ssd.units.units if ssd.units is not None else {}).items()}
     connections: list[Connection] = []
     for item in ssp_system.connections:
         text = f"{item.start_element}.{item.start_connector} -> {item.end_element}.{item.end_connector}"
@@ -733,6 +823,11 @@ def _read_ssd_file(path: Path, base_dir: Path | None, label: str) -> System:
         if None not in (found[0].type_, found[1].type_) and types[0] != types[1]:
             raise SystemStructureError(
                 f"{where}: connects {types[0].removeprefix('Type')} to {types[1].removeprefix('Type')}")
+        units = [getattr(c.type_, "unit", None) or None for c in found]
+        if not _same_unit(units[0], unit_definitions, units[1], unit_definitions):
+            raise SystemStructureError(
+                f"{where}: unit mismatch, {item.start_element}.{item.start_connector} is in {units[0]!r} "
+                f"but {item.end_element}.{item.end_connector} is in {units[1]!r}")
         connections.append(Connection(item.start_element, item.start_connector,
                                       item.end_element, item.end_connector))
     problems = ssp_system.check_connections(unallowed_connections=True, ambiguous_data_flow=True)
@@ -779,23 +874,31 @@ def read_ssd(path: str | os.PathLike, base_dir: str | os.PathLike | None = None)
     return _read_ssd_file(path, None if base_dir is None else Path(base_dir), str(path))
 
 
-def _cache_root() -> Path:
-    return Path(tempfile.gettempdir()) / "fullcar-ssp"
-
-
-def read_ssp(path: str | os.PathLike, cache_dir: str | os.PathLike | None = None) -> System:
+def read_ssp(path: str | os.PathLike, cache_dir: str | os.PathLike | None = None, *,
+             self_contained: bool = False, limits: ArchiveLimits = DEFAULT_LIMITS) -> System:
     """Read the ``SystemStructure.ssd`` of an SSP archive (``.ssp``).
 
-    The archive is unpacked once into ``<cache_dir>/<stem>-<sha256 prefix>/`` (default
-    cache: ``<temp dir>/fullcar-ssp``), which is kept, so the FMU paths of the returned
-    system stay valid; an unchanged archive is not unpacked again.
+    The archive is checked against ``limits`` from its zip directory alone (nothing is
+    decompressed before), then unpacked with :func:`harness.archives.unpack` into
+    ``<cache>/ssp/<sha256 of the archive>/`` of the private per-user cache, which is kept, so
+    the FMU paths of the returned system stay valid. An unchanged archive is not unpacked
+    again, and what is found there is used only if it matches the archive file for file.
+
+    Component and parameter-file references that leave the archive (``file:`` URIs, absolute
+    paths, ``..`` out of it) are logged as a warning on the ``harness.ssp`` logger, or refused
+    with ``self_contained=True``.
 
     Parameters
     ----------
     path : path-like
         The ``.ssp`` file.
     cache_dir : path-like, optional
-        Where to unpack.
+        A private folder (mode 0700, created if missing) to use as the cache root instead of
+        the per-user one.
+    self_contained : bool
+        Refuse an archive whose system refers to files outside it.
+    limits : ArchiveLimits
+        What the archive may hold (members, total size, compression ratio).
 
     Returns
     -------
@@ -805,8 +908,14 @@ def read_ssp(path: str | os.PathLike, cache_dir: str | os.PathLike | None = None
     Raises
     ------
     SystemStructureError
-        Missing file, not a zip archive, no ``SystemStructure.ssd`` in it, or any problem
-        :func:`read_ssd` reports (named as ``<archive> (SystemStructure.ssd)``).
+        Missing file, not a zip archive, no ``SystemStructure.ssd`` in it, a reference outside
+        the archive with ``self_contained``, or any problem :func:`read_ssd` reports (named as
+        ``<archive> (SystemStructure.ssd)``).
+    ArchiveError
+        (a SystemStructureError) The archive breaks a limit, has an unsafe member name or a
+        member that fails its CRC check.
+    CacheError
+        No private cache folder could be used.
 
     Examples
     --------
@@ -819,27 +928,15 @@ def read_ssp(path: str | os.PathLike, cache_dir: str | os.PathLike | None = None
         raise SystemStructureError(f"{path}: no such SSP archive")
     if not zipfile.is_zipfile(path):
         raise SystemStructureError(f"{path}: not an SSP archive (not a zip file)")
-    root = _cache_root() if cache_dir is None else Path(cache_dir)
-    target = root / f"{path.stem}-{_digest(path)[:16]}"
-    if not (target / SSD_FILE_NAME).is_file():
-        try:
-            with zipfile.ZipFile(path) as archive:
-                if SSD_FILE_NAME not in archive.namelist():
-                    raise SystemStructureError(f"{path}: the archive has no {SSD_FILE_NAME}")
-                root.mkdir(parents=True, exist_ok=True)
-                staging = Path(tempfile.mkdtemp(prefix=".unpack-", dir=root))
-                try:
-                    archive.extractall(staging)  # zipfile drops absolute and ".." parts
-                    if target.exists():
-                        shutil.rmtree(target)
-                    os.replace(staging, target)
-                except OSError:
-                    shutil.rmtree(staging, ignore_errors=True)
-                    if not (target / SSD_FILE_NAME).is_file():  # not unpacked by a concurrent reader
-                        raise
-        except zipfile.BadZipFile as exc:
-            raise SystemStructureError(f"{path}: corrupt SSP archive: {exc}") from exc
-    return _read_ssd_file(target / SSD_FILE_NAME, None, f"{path} ({SSD_FILE_NAME})")
+    try:
+        names = {info.filename for info in check_archive(path, limits)}
+    except OSError as exc:
+        raise SystemStructureError(f"{path}: cannot read the SSP archive: {exc}") from exc
+    if SSD_FILE_NAME not in names:
+        raise SystemStructureError(f"{path}: the archive has no {SSD_FILE_NAME}")
+    target = unpack(path, "ssp", limits=limits, cache_dir=cache_dir)
+    label = f"{path} ({SSD_FILE_NAME})"
+    return _read_ssd_file(target / SSD_FILE_NAME, None, label, _References(target, label, self_contained))
 
 
 def load_system(path: str | os.PathLike) -> System:
