@@ -15,12 +15,20 @@ from .common import scenario, task
 NOOP_SLAVE = Path(__file__).resolve().parent / "bench_noop.py"
 
 
+def _unpacked(path: str) -> str:
+    """The FMU in the private FMU cache: FMPy's ``extract`` into a ``TMPDIR`` with ``%``, ``#`` or
+    a non-ASCII letter gives a folder pythonfmu cannot find, and the instance crashes."""
+    from harness.archives import unpack
+
+    return str(unpack(path, "fmu"))
+
+
 def _open(path: str, name: str):
-    from fmpy import extract, read_model_description
+    from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(path)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path, tempfile.mkdtemp(prefix="bench_fmu_")),
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=_unpacked(path),
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
     fmu.instantiate(loggingOn=False)
     fmu.setupExperiment(startTime=0.0)
@@ -132,11 +140,11 @@ def floor(args: dict) -> dict:
 
 def _open_with(path: str, name: str, parameters: dict):
     """Like _open, with parameter start values set before initialization."""
-    from fmpy import extract, read_model_description
+    from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(path)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path, tempfile.mkdtemp(prefix="bench_fmu_")),
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=_unpacked(path),
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
     fmu.instantiate(loggingOn=False)
     variables = {v.name: v for v in md.modelVariables}

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from harness.verify.output import OutputRequestError, check_sections, output_folder, scrub_machine_paths
+from harness.verify.tool_temp import tool_env, tool_temp_dir
 
 from .common import MARKER, ROOT
 
@@ -65,8 +66,9 @@ QUICK = Config(name="quick", peer_stop=0.2, peer_repeats=1, inprocess_repeats=1,
                memory_stop_times=(0.05, 0.1, 0.2), breakdown_stop=0.1, profile_stop=0.1, floor_calls=300,
                peer_tools=("harness", "libcosim", "fmpy_ssp", "container"), timeout=300.0)
 
-# Extra environment of every worker: run_suite points TMPDIR at its own temporary folder, so
-# what the workers and the tools extract there goes when the suite ends.
+# Extra environment of every worker: run_suite points TMPDIR (and TMP, TEMP, TEMPDIR) at a
+# folder of its own whose path pythonfmu can take (harness.verify.tool_temp), so what the tools
+# unpack there (libcosim, simulate_ssp) runs whatever the user's TMPDIR, and goes when the suite ends.
 _WORKER_ENV: dict[str, str] = {}
 
 
@@ -291,21 +293,22 @@ def run_suite(cfg: Config, log: Callable[[str], None] = print, only: set[str] | 
     paper = load_scenario("paper")
     results: dict[str, Any] = {"config": asdict(cfg), "machine": machine(),
                                "scenario": {"name": "paper", "record": len(paper.record), "step": paper.step}}
-    with tempfile.TemporaryDirectory(prefix="fullcar_bench_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="fullcar_bench_") as tmp, tool_temp_dir("bench-") as tool_tmp:
         workdir = Path(tmp)
-        (workdir / "tmp").mkdir()
-        _WORKER_ENV["TMPDIR"] = str(workdir / "tmp")
-        for name, fn in SECTIONS:
-            if only and name not in only:
-                continue
-            log(f"[{name}]")
-            started = time.perf_counter()
-            try:
-                results[name] = fn(cfg, workdir, log)
-            except (WorkerError, subprocess.TimeoutExpired, OSError) as exc:
-                results[name] = {"error": str(exc)}
-            results.setdefault("seconds", {})[name] = time.perf_counter() - started
-        _WORKER_ENV.pop("TMPDIR", None)
+        _WORKER_ENV.update(tool_env(tool_tmp, {}))
+        try:
+            for name, fn in SECTIONS:
+                if only and name not in only:
+                    continue
+                log(f"[{name}]")
+                started = time.perf_counter()
+                try:
+                    results[name] = fn(cfg, workdir, log)
+                except (WorkerError, subprocess.TimeoutExpired, OSError) as exc:
+                    results[name] = {"error": str(exc)}
+                results.setdefault("seconds", {})[name] = time.perf_counter() - started
+        finally:
+            _WORKER_ENV.clear()
     results["machine"]["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
     return results
 

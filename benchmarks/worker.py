@@ -27,13 +27,15 @@ from .common import MARKER, ROOT, TASKS  # noqa: E402,F401 - MARKER and ROOT are
 def main(argv: list[str]) -> None:
     """Run the task ``argv[0]`` with the JSON arguments ``argv[1]``; print its result after MARKER."""
     from harness.verify.peer_runners.protocol import keep_libraries_loaded
+    from harness.verify.tool_temp import plain_process_temp
 
     name, raw = argv[0], (argv[1] if len(argv) > 1 else "{}")
     if name not in TASKS:
         raise SystemExit(f"unknown benchmark task {name!r}; tasks: {', '.join(sorted(TASKS))}")
     keep_libraries_loaded()
     started = time.perf_counter()
-    result = TASKS[name](json.loads(raw))
+    with plain_process_temp():  # libcosim, simulate_ssp and FMPy unpack FMUs there
+        result = TASKS[name](json.loads(raw))
     result["process_to_task"] = started - _T_MODULE
     result["task_seconds"] = time.perf_counter() - started
     sys.stdout.write(MARKER + json.dumps(result) + "\n")

@@ -8,7 +8,6 @@ or a conftest to use it).
 """
 from __future__ import annotations
 
-import atexit
 import hashlib
 import importlib.util
 import os
@@ -294,25 +293,21 @@ _EXTRACTED: dict[tuple, str] = {}
 
 
 def extracted(path: Path) -> str:
-    """``path`` unpacked once per file version (one copy of its library in the process).
+    """``path`` unpacked into the private FMU cache (:func:`harness.archives.unpack`), looked up
+    once per file version; one folder per archive content, so one copy of its library in the process.
 
-    The copies are removed at interpreter exit (the loaded libraries do not need their files).
+    The archive is checked before it is unpacked, and the cache's path holds no ``%``:
+    pythonfmu3 0.3.4 turns every ``%20`` of the resource path it is given into a space. The
+    cache keeps its folders (other processes may use them).
     """
-    from fmpy import extract
+    from harness.archives import unpack
 
     path = Path(path)
     stat = path.stat()
     key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
-    if key not in _EXTRACTED:
-        if not _EXTRACTED:
-            atexit.register(_remove_extracted)
-        _EXTRACTED[key] = str(extract(str(path), unzipdir=tempfile.mkdtemp(prefix="fmu3_test_")))
+    if key not in _EXTRACTED or not Path(_EXTRACTED[key]).is_dir():
+        _EXTRACTED[key] = str(unpack(path, "fmu"))
     return _EXTRACTED[key]
-
-
-def _remove_extracted() -> None:
-    for unzipdir in _EXTRACTED.values():
-        shutil.rmtree(unzipdir, ignore_errors=True)
 
 
 def open_fmu3(path: Path, instance: str = "instance") -> OpenFmu3:

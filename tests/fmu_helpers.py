@@ -5,11 +5,13 @@ from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import calloc, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.logging import addLoggerProxy
+
+from harness.archives import unpack
 
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
@@ -68,12 +70,18 @@ _EXTRACTED: dict[tuple, str] = {}
 
 
 def _extracted(path: Path) -> str:
-    """One extraction per FMU file version: each extraction is another copy of the pythonfmu
-    library in the process, and many copies corrupt the heap at exit (docs/reliability.md)."""
+    """``path`` unpacked into the private FMU cache (:func:`harness.archives.unpack`), looked up
+    once per FMU file version.
+
+    The cache's path is one pythonfmu can take whatever the temporary directory (FMPy's
+    ``extract`` into a ``TMPDIR`` with ``%``, ``#`` or a non-ASCII letter crashes the instance),
+    and one archive content has one folder there, so the process loads one copy of each
+    pythonfmu library: many copies corrupt the heap at exit (docs/reliability.md).
+    """
     stat = path.stat()
     key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
-    if key not in _EXTRACTED:
-        _EXTRACTED[key] = extract(str(path))
+    if key not in _EXTRACTED or not Path(_EXTRACTED[key]).is_dir():
+        _EXTRACTED[key] = str(unpack(path, "fmu"))
     return _EXTRACTED[key]
 
 

@@ -33,7 +33,7 @@ Public API
 ``libpython()``                         the shared libpython of this interpreter
 ``python_env(base=None)``               environment (LD_PRELOAD, PYTHONHOME, PYTHONPATH) for the host
 ``compile_host(dest, link_python=...)`` gcc, returns the executable
-``unzip(fmu, dest)``                    unzip an FMU, returns the folder
+``unzipped(fmu)``                       the FMU unpacked into the private FMU cache, its folder
 ``run_host(host, fmu, unzipped, ...)``  run one FMU in the C host, returns a :class:`HostRun`
 ``run_fmpy(fmu, unzipped, ...)``        the same sequence through FMPy, returns (time, values)
 ``make_section(figures_dir, quick)``    runs everything (:mod:`.c_host_study`), returns the markdown
@@ -48,7 +48,6 @@ import subprocess
 import sys
 import sysconfig
 import time as _time
-import zipfile
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,6 +55,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from harness.archives import unpack
 from harness.errors import HarnessError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -199,14 +199,15 @@ def compile_embed(dest: Path) -> Path:
     return out
 
 
-def unzip(fmu: Path, dest: Path) -> Path:
-    """Unzip ``fmu`` into ``dest/<stem>`` (fresh) and return that folder."""
-    folder = Path(dest) / Path(fmu).stem
-    if folder.exists():
-        shutil.rmtree(folder)
-    with zipfile.ZipFile(fmu) as z:
-        z.extractall(folder)
-    return folder
+def unzipped(fmu: Path) -> Path:
+    """``fmu`` unpacked into the private FMU cache (:func:`harness.archives.unpack`); its folder.
+
+    The C host and the FMPy reference run the same folder. FMPy hands pythonfmu a
+    percent-encoded ``file:`` URI of it, which pythonfmu 0.7 cannot decode unless the path is
+    plain (``%``, ``#``, a non-ASCII letter ... crash it); the cache's path always is, whatever
+    the temporary directory.
+    """
+    return unpack(fmu, "fmu")
 
 
 def _variables(md) -> dict:

@@ -126,6 +126,8 @@ def render(study: CHostStudy) -> str:
         run = s[key]
         text = first_error(run.stderr, *needles) if not run.ok else "runs (exit 0)"
         text = text.replace(str(study.work) + "/", "")
+        for name, folder in study.unzipped.items():  # the cache's content hash means nothing to a reader
+            text = text.replace(str(folder), f"unzipped/{name}")
         rows.append(f"| {label} | {run.returncode} | `{text.replace('|', '/')}` |")
     agreement = [f"| {r.case.label} | {int(round(r.case.stop / r.case.step))} ({r.case.step:g} s) | "
                  f"{', '.join(r.case.outputs)} | {r.diff:.3g} | {r.same}/{r.total} | "

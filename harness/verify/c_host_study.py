@@ -20,7 +20,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .c_host import (HOST_C, SENSORS, CHostError, HostRun, PLANT_OUTPUTS, ROAD_OUTPUTS, CONTROL_OUTPUTS, EMBED_C,
-                     agreement, compile_embed, compile_host, libpython, python_env, run_fmpy, run_host, unzip)
+                     agreement, compile_embed, compile_host, libpython, python_env, run_fmpy, run_host, unzipped)
 
 __all__ = ["CASES", "CHostStudy", "Case", "CaseResult", "compare_case", "exit_trials", "needed", "run_study"]
 
@@ -111,6 +111,7 @@ class CHostStudy:
     work: Path  # the (removed) work folder, to strip from messages
     build_seconds: float
     env: dict[str, str]
+    unzipped: dict[str, Path] = field(default_factory=dict)  # FMU name -> its folder in the FMU cache
     setups: dict[str, HostRun] = field(default_factory=dict)  # situation -> the short plant run
     needed_linked: list[str] = field(default_factory=list)
     needed_plain: list[str] = field(default_factory=list)
@@ -135,8 +136,8 @@ def run_study(work: Path, fmus: Mapping[str, Path], quick: bool) -> CHostStudy:
     host = compile_host(work)
     study = CHostStudy(work, _time.perf_counter() - t_build, python_env())
     env = study.env
-    unzipped = {name: unzip(path, work / "unzipped") for name, path in fmus.items()}
-    plant, plant_dir = fmus["VehiclePlant"], unzipped["VehiclePlant"]
+    unpacked = study.unzipped = {name: unzipped(path) for name, path in fmus.items()}
+    plant, plant_dir = fmus["VehiclePlant"], unpacked["VehiclePlant"]
     short = dict(outputs=["z1"], stop=0.002)
     s = study.setups
 
@@ -164,7 +165,7 @@ def run_study(work: Path, fmus: Mapping[str, Path], quick: bool) -> CHostStudy:
     study.needed_linked, study.needed_plain = needed(linked), needed(linked_plain)
 
     # agreement with FMPy
-    study.results = [compare_case(case, host, fmus, unzipped, env) for case in CASES]
+    study.results = [compare_case(case, host, fmus, unpacked, env) for case in CASES]
 
     # ending the process: _exit (default) against exit() with and without dlclose
     study.trials = trials = 4 if quick else 12

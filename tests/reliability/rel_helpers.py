@@ -116,18 +116,20 @@ _UNZIPPED: dict[tuple, str] = {}
 
 
 def open_once(path: Path, instance: str = "instance"):
-    """:func:`fmu_helpers.open_fmu` on one extraction per FMU file version, as the harness does.
+    """:func:`fmu_helpers.open_fmu` on the FMU unpacked as the harness does it, looked up once per
+    FMU file version.
 
-    ``open_fmu`` alone extracts (and so loads another copy of the pythonfmu library) on every
-    call; with many copies loaded the interpreter aborts at exit ("corrupted double-linked
-    list", docs/reliability.md).
+    :func:`harness.archives.unpack` gives one folder per archive content, at a path pythonfmu
+    can take whatever the temporary directory, so the process loads one copy of each pythonfmu
+    library (with many copies the interpreter aborts at exit, "corrupted double-linked list",
+    docs/reliability.md).
     """
-    from fmpy import extract
+    from harness.archives import unpack
 
     st = Path(path).stat()
     key = (str(Path(path).resolve()), st.st_mtime_ns, st.st_size)
-    if key not in _UNZIPPED:
-        _UNZIPPED[key] = extract(str(path))
+    if key not in _UNZIPPED or not Path(_UNZIPPED[key]).is_dir():
+        _UNZIPPED[key] = str(unpack(path, "fmu"))
     return open_fmu(path, instance, unzipdir=_UNZIPPED[key])
 
 

@@ -37,8 +37,10 @@ def host(work):
 
 
 @pytest.fixture(scope="module")
-def unzipped(fmus, work):
-    return {name: c_host.unzip(path, work / "unzipped") for name, path in fmus.items()}
+def unzipped(fmus):
+    """Each FMU unpacked into the private FMU cache: the in-process FMPy reference needs a path
+    pythonfmu can take, which a temporary folder may not have."""
+    return {name: c_host.unzipped(path) for name, path in fmus.items()}
 
 
 @pytest.fixture(scope="module")

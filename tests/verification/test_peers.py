@@ -7,12 +7,24 @@ FMPy's simulate_fmu, and FMPy's simulate_ssp. Each peer runs in a subprocess. Th
 from __future__ import annotations
 
 import importlib.util
+import json
+import os
+import shutil
+import stat
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from harness.archives import CACHE_ENV, pythonfmu_safe
 from harness.verify import peers
 from harness.verify.peers import EXACT_STEP, RECORDED, compare, libcosim_time_grid
+from harness.verify.peer_runners.protocol import child_env
+from harness.verify.tool_temp import TEMP_VARIABLES, plain_process_temp, tool_env, tool_temp_dir
 
 STOP = 0.5
 
@@ -204,3 +216,113 @@ def test_simulate_ssp_differs_by_stamping_and_initialization_only(exact_case, ou
     exchanged = peers.run_simulate_ssp(ssp, scenario, work / "ssp", parameter_set=bindings,
                                        initial_exchange=True).data
     assert compare(ours_exact, exchanged, shift=1, variables=RECORDED).identical
+
+
+# --------------------------------------------------------------------------------------
+# A temporary directory whose path pythonfmu cannot take
+# --------------------------------------------------------------------------------------
+
+
+@needs_libcosim
+def test_peer_tools_run_under_a_temporary_directory_pythonfmu_cannot_take(exact_case, ours_exact, work,
+                                                                         monkeypatch):
+    """libcosim and simulate_ssp unpack the FMUs below TMPDIR, and pythonfmu 0.7 decodes only
+    ``%20`` of the resource URI they give it: under a TMPDIR holding ``%``, ``#``, ``?``, ``+``,
+    ``,``, ``@`` or ``é`` both tools' processes died of SIGSEGV. Their processes get a private
+    TMPDIR with a plain path instead: on the exact grid libcosim is our Jacobi bit for bit, and
+    simulate_ssp with the initial exchange is too (shifted by its stamping), as in the tests
+    above; nothing is left below the user's TMPDIR."""
+    bad = work / "tmp %#?+,@é"
+    bad.mkdir()
+    monkeypatch.setenv("TMPDIR", str(bad))
+    scenario, system = exact_case
+    data = peers.run_libcosim(system, scenario, work / "libcosim-tmpdir").data
+    assert compare(ours_exact, data, variables=RECORDED).identical
+    ssp = peers.export_ssp(system, work / "ssp-tmpdir" / f"{system.name}.ssp")
+    exchanged = peers.run_simulate_ssp(ssp, scenario, work / "ssp-tmpdir", parameter_set=peers.bindings_of(system),
+                                       initial_exchange=True).data
+    assert compare(ours_exact, exchanged, shift=1, variables=RECORDED).identical
+    assert list(bad.iterdir()) == []
+
+
+@needs_libcosim
+def test_a_runner_started_directly_under_such_a_temporary_directory_runs(exact_case, ours_exact, work):
+    """``python -m harness.verify.peer_runners.libcosim REQUEST`` started by hand, with TMPDIR, TMP,
+    TEMP and TEMPDIR all holding ``%``, ``#``, ``?`` and ``é`` (before: SIGSEGV): the runner takes
+    a plain temporary directory itself, exits 0, and its recording is our Jacobi bit for bit on the
+    exact grid; nothing is left below the given TMPDIR."""
+    bad = work / "direct %#?é"
+    bad.mkdir()
+    scenario, system = exact_case
+    folder = work / "libcosim-direct"
+    folder.mkdir()
+    ssp = peers.export_ssp(system, folder / f"{system.name}.ssp")
+    request, out = folder / "request.json", folder / "out.npy"
+    request.write_text(json.dumps({"ssp": str(ssp), "step_ns": round(scenario.step * 1e9),
+                                   "n_steps": scenario.run_settings().n_steps, "variables": list(RECORDED),
+                                   "out": str(out)}))
+    proc = subprocess.run([sys.executable, "-m", f"{peers.RUNNERS}.libcosim", str(request)], capture_output=True,
+                          text=True, timeout=300, cwd=folder, env=tool_env(bad, child_env()))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert compare(ours_exact, np.load(out), variables=RECORDED).identical
+    assert list(bad.iterdir()) == []
+
+
+@pytest.fixture
+def cache_root(monkeypatch):
+    """A private cache root of its own, at a plain path (``/tmp``, not the test's TMPDIR, which
+    may hold characters a cache root must not)."""
+    folder = Path(tempfile.mkdtemp(prefix="fullcar-test-", dir="/tmp"))
+    monkeypatch.setenv(CACHE_ENV, str(folder))
+    yield folder
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_a_tool_temp_dir_is_private_plain_and_removed_even_after_an_error(cache_root):
+    """Specified behaviour (harness.verify.tool_temp): a fresh folder in the cache root, mode 0700,
+    at a path pythonfmu can take; the environment points every temporary-directory variable at
+    it; the folder is gone after the block, also when the block raised. A folder left by a killed
+    process is removed once it is a day old, a younger one is not."""
+    stale, recent = cache_root / "tmp-stale", cache_root / "tmp-recent"
+    stale.mkdir()
+    recent.mkdir()
+    day_ago = time.time() - 86400 - 60
+    os.utime(stale, (day_ago, day_ago))
+    with pytest.raises(RuntimeError, match="inside"):
+        with tool_temp_dir("check-") as folder:
+            assert folder.parent == cache_root and folder.name.startswith("tmp-check-")
+            assert pythonfmu_safe(folder) and stat.S_IMODE(folder.stat().st_mode) == 0o700
+            assert tool_env(folder, {"PATH": "/bin"}) == {"PATH": "/bin", **{v: str(folder) for v in TEMP_VARIABLES}}
+            (folder / "left").write_text("x")
+            raise RuntimeError("inside")
+    assert not folder.exists()
+    assert not stale.exists() and recent.is_dir()
+
+
+def test_plain_process_temp_replaces_only_a_temporary_directory_pythonfmu_cannot_take(cache_root, tmp_path,
+                                                                                       monkeypatch):
+    """Specified behaviour (harness.verify.tool_temp.plain_process_temp): with a plain temporary
+    directory nothing changes; with TMP holding ``#`` (TMPDIR plain: C++ reads TMP before TEMP, Python
+    TMPDIR first) or tempfile's directory holding ``%é``, every variable and tempfile point at a
+    private plain folder for the block, and afterwards the environment and tempfile are as before
+    and the folder is gone."""
+    plain = cache_root / "plain"
+    plain.mkdir()
+    for name in TEMP_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("TMPDIR", str(plain))
+    monkeypatch.setattr(tempfile, "tempdir", str(plain))
+    with plain_process_temp() as folder:
+        assert folder == plain and os.environ["TMPDIR"] == str(plain) and "TMP" not in os.environ
+
+    for variable, bad in (("TMP", tmp_path / "t#"), ("TMPDIR", tmp_path / "t%é")):
+        bad.mkdir()
+        monkeypatch.setenv(variable, str(bad))
+        if variable == "TMPDIR":
+            monkeypatch.setattr(tempfile, "tempdir", str(bad))
+        before = ({v: os.environ.get(v) for v in TEMP_VARIABLES}, tempfile.tempdir)
+        with plain_process_temp() as folder:
+            assert folder.parent == cache_root and pythonfmu_safe(folder)
+            assert all(os.environ[v] == str(folder) for v in TEMP_VARIABLES) and tempfile.gettempdir() == str(folder)
+        assert ({v: os.environ.get(v) for v in TEMP_VARIABLES}, tempfile.tempdir) == before
+        assert not folder.exists()

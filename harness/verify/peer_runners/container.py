@@ -7,7 +7,9 @@
 ``python -m harness.verify.peer_runners.container REQUEST.json`` runs a container FMU.
 Request: ``fmu``, ``start_time``, ``stop_time``, ``step`` (the output interval, one row per
 communication point from t = start) and ``variables`` (None: every output). The FMU's log
-messages come back as notes.
+messages come back as notes. The container is unpacked into the private FMU cache
+(:func:`harness.archives.unpack`) and ``simulate_fmu`` runs that folder: unpacked under a
+``TMPDIR`` whose path pythonfmu cannot take, the FMUs inside would crash the process.
 """
 from __future__ import annotations
 
@@ -31,6 +33,8 @@ def run(request: dict) -> RunnerResult:
     keep_libraries_loaded()
     import fmpy
 
+    from harness.archives import unpack
+
     messages: list[str] = []
 
     def logger(component, instance, status, category, message):
@@ -39,7 +43,7 @@ def run(request: dict) -> RunnerResult:
     marks = fmi2_phase_marks()
     started = time.perf_counter()
     variables = request.get("variables")
-    result = fmpy.simulate_fmu(request["fmu"], start_time=float(request.get("start_time", 0.0)),
+    result = fmpy.simulate_fmu(str(unpack(request["fmu"], "fmu")), start_time=float(request.get("start_time", 0.0)),
                                stop_time=float(request["stop_time"]), output_interval=float(request["step"]),
                                output=list(variables) if variables else None, fmi_type="CoSimulation",
                                debug_logging=False, fmi_call_logger=None, logger=logger)

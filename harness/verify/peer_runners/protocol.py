@@ -2,7 +2,10 @@
 
 A runner's ``run(request) -> RunnerResult`` does the work; :func:`main` is its command line
 (``python -m harness.verify.peer_runners.<tool> REQUEST.json``): it reads the request, calls
-``run`` and saves the result next to ``request["out"]``. :func:`launch` is the parent's side.
+``run`` and saves the result next to ``request["out"]``. :func:`launch` is the parent's side;
+it gives the child a ``TMPDIR`` of its own at a path pythonfmu can take
+(:mod:`harness.verify.tool_temp`), since libcosim and ``simulate_ssp`` unpack FMUs there;
+:func:`main` makes sure of it when the runner was started some other way.
 """
 from __future__ import annotations
 
@@ -16,6 +19,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+
+from ..tool_temp import plain_process_temp, tool_env, tool_temp_dir
 
 # The folder that holds the ``harness`` package: put on the child's PYTHONPATH so that
 # ``python -m harness...`` works from a plain checkout too.
@@ -89,7 +94,8 @@ def main(run: Callable[[dict], RunnerResult], argv: list[str] | None = None) -> 
         return 2
     started = time.perf_counter()
     request = json.loads(Path(argv[0]).read_text())
-    result = run(request)
+    with plain_process_temp():
+        result = run(request)
     save(result, request["out"], time.perf_counter() - started)
     return 0
 
@@ -126,12 +132,16 @@ def launch(module: str, request: dict, request_path: Path, out: Path, timeout: f
            cwd: Path) -> Launched:
     """Write ``request`` (plus ``out``) to ``request_path`` and run ``python -m <module>`` on it.
 
-    Stale result files are removed first; ``subprocess.TimeoutExpired`` propagates.
+    The child runs with a fresh private ``TMPDIR`` (removed afterwards, also when the child
+    crashed). Stale result files are removed first; ``subprocess.TimeoutExpired`` propagates.
     """
     for stale in (out, out.with_name(out.name + ".json")):
         stale.unlink(missing_ok=True)
     request_path.write_text(json.dumps({**request, "out": str(out)}))
-    started = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", module, str(request_path)], capture_output=True, text=True,
-                          timeout=timeout, cwd=cwd, env=child_env())
-    return Launched(proc.returncode, proc.stdout, proc.stderr, time.perf_counter() - started, out)
+    with tool_temp_dir(module.rsplit(".", 1)[-1] + "-") as temp:
+        env = tool_env(temp, child_env())
+        started = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", module, str(request_path)], capture_output=True, text=True,
+                              timeout=timeout, cwd=cwd, env=env)
+        wall = time.perf_counter() - started
+    return Launched(proc.returncode, proc.stdout, proc.stderr, wall, out)
