@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import importlib
+import importlib.util
 import os
 import re
 import shutil
@@ -31,10 +32,9 @@ DEFAULT_DEST = ROOT / "artifacts" / "fmus"
 HASH_FILE = "resources/fullcar_build.txt"
 _ZIP_DATE = (2020, 1, 1, 0, 0, 0)
 
-# Host-side packages the bundled code imports (pythonfmu's requirements.txt convention).
-# threadpoolctl: the designs run with one BLAS thread, so their gains do not depend on the
-# host's thread settings (fullcar.threads); 3.5 is the first to find numpy's scipy-openblas.
-REQUIREMENTS = ("numpy>=1.26,<3", "scipy>=1.11,<2", "control>=0.10.1,<0.11", "threadpoolctl>=3.5,<4")
+# Each FMU's host-side packages (pythonfmu's resources/requirements.txt) are in the bundle's
+# own table, fullcar/fmi/requirements.py, which the FMU also checks at instantiation.
+REQUIREMENTS_TABLE = Path("fullcar") / "fmi" / "requirements.py"
 
 
 @dataclass(frozen=True)
@@ -43,7 +43,7 @@ class FmuSpec:
 
     name: str
     script: str
-    variables: str  # name of the function in fullcar.interface
+    variables: str  # name of the function in fullcar.fmi.variables
 
 
 FMUS: tuple[FmuSpec, ...] = (
@@ -61,8 +61,33 @@ class BuildError(RuntimeError):
     """An FMU could not be built or does not validate."""
 
 
+def requirements_table(src: Path = FMU_SRC) -> ModuleType:
+    """The requirements module of the tree ``src`` (``fullcar/fmi/requirements.py``, standard library only),
+    loaded from its file so that an FMU lists what its own bundle checks."""
+    path = Path(src) / REQUIREMENTS_TABLE
+    name = f"_fullcar_requirements_{hashlib.sha256(path.read_bytes()).hexdigest()[:12]}"
+    if name not in sys.modules:  # registered while it runs: its dataclasses look their module up
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            del sys.modules[name]
+            raise
+    return sys.modules[name]
+
+
+def requirements_txt(spec: FmuSpec, src: Path = FMU_SRC) -> str:
+    """The resources/requirements.txt of the FMU ``spec`` built from ``src``."""
+    table = requirements_table(src)
+    if spec.name not in table.REQUIREMENTS:
+        raise BuildError(f"{spec.name}: no entry in {Path(src) / REQUIREMENTS_TABLE}")
+    return table.requirements_txt(spec.name)
+
+
 def source_hash(spec: FmuSpec, src: Path = FMU_SRC) -> str:
-    """Hash of everything that goes into the FMU (sources, requirements, pythonfmu version)."""
+    """Hash of everything that goes into the FMU (sources with the requirements table, pythonfmu version)."""
     import pythonfmu
 
     h = hashlib.sha256()
@@ -71,7 +96,6 @@ def source_hash(spec: FmuSpec, src: Path = FMU_SRC) -> str:
         h.update(f.relative_to(src).as_posix().encode())
         h.update(f.read_bytes())
     h.update(Path(__file__).read_bytes())
-    h.update("\n".join(REQUIREMENTS).encode())
     h.update(pythonfmu.__version__.encode())
     return h.hexdigest()[:12]
 
@@ -90,7 +114,7 @@ def _stage(spec: FmuSpec, digest: str, stage: Path, src: Path) -> Path:
         raise BuildError(f"{spec.script}: an import of fullcar was not redirected to the bundle")
     script = stage / f"{Path(spec.script).stem}_{digest}.py"
     script.write_text(text)
-    (stage / "requirements.txt").write_text("\n".join(REQUIREMENTS) + "\n")
+    (stage / "requirements.txt").write_text(requirements_txt(spec, src))
     return script
 
 
@@ -204,7 +228,7 @@ def build_one(spec: FmuSpec, dest: Path, force: bool = False, src: Path = FMU_SR
         try:
             FmuBuilder.build_FMU(script, dest=raw,
                                  project_files=[stage / f"fullcar_{digest}", stage / "requirements.txt"])
-            interface = importlib.import_module(f"fullcar_{digest}.interface")
+            interface = importlib.import_module(f"fullcar_{digest}.fmi.variables")
             dest.mkdir(parents=True, exist_ok=True)
             _rezip(raw, target, spec, digest, interface)
         finally:

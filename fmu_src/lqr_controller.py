@@ -15,20 +15,11 @@ could estimate it from the wheel and tire states). The sensor noise parameters a
 (so scenarios written for LqgController run unchanged) and unused: the state is exact.
 The gain is designed at initialization from the FMU's parameters (``fullcar.design.design_lqr``).
 """
-from pythonfmu import Fmi2Slave
-
-from fullcar.binding import attach
-from fullcar.cores import LqrCore
+from fullcar.fmi.slave import FullcarSlave
 
 
-class LqrController(Fmi2Slave):
+class LqrController(FullcarSlave):
     """Active suspension controller: discrete full-state LQR on the vehicle state and road."""
 
     description = "Sampled full-state LQR active suspension controller (vehicle state and road under the wheels)"
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.binding = attach(self, LqrCore())
-
-    def do_step(self, current_time, step_size):
-        return self.binding.do_step(current_time, step_size)
+    core_path = "lqr:LqrCore"  # fullcar.fmi.cores: imported at instantiation, after the requirement check

@@ -6,20 +6,11 @@ same sampled design model, road model and sensor noise (``fullcar.feedback``); i
 initialization (a few tenths of a second), and an initialization whose design finds no
 stabilizing gain is refused with the reason.
 """
-from pythonfmu import Fmi2Slave
-
-from fullcar.binding import attach
-from fullcar.cores import OutputFeedbackCore
+from fullcar.fmi.slave import FullcarSlave
 
 
-class OutputFeedbackController(Fmi2Slave):
+class OutputFeedbackController(FullcarSlave):
     """Active suspension controller: static output feedback minimizing the LQG cost J."""
 
     description = "Sampled optimal static output feedback active suspension controller (LqgController's sensors)"
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.binding = attach(self, OutputFeedbackCore())
-
-    def do_step(self, current_time, step_size):
-        return self.binding.do_step(current_time, step_size)
+    core_path = "output_feedback:OutputFeedbackCore"  # fullcar.fmi.cores: imported at instantiation, after the requirement check

@@ -3,20 +3,11 @@
 It accepts and validates the same parameters, so a system swaps one for the other with no
 other change.
 """
-from pythonfmu import Fmi2Slave
-
-from fullcar.binding import attach
-from fullcar.cores import PassiveCore
+from fullcar.fmi.slave import FullcarSlave
 
 
-class PassiveController(Fmi2Slave):
+class PassiveController(FullcarSlave):
     """Passive suspension: the actuators apply no force."""
 
     description = "Passive suspension (zero actuator force); interface identical to LqgController"
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.binding = attach(self, PassiveCore())
-
-    def do_step(self, current_time, step_size):
-        return self.binding.do_step(current_time, step_size)
+    core_path = "sampled:PassiveCore"  # fullcar.fmi.cores: imported at instantiation, after the requirement check

@@ -3,20 +3,11 @@
 Profiles zero, white_noise, iso8608, bump and sine (``fullcar.road``); rear wheels see
 the front track delayed by wheelbase / speed. Seeded and reproducible.
 """
-from pythonfmu import Fmi2Slave
-
-from fullcar.binding import attach
-from fullcar.cores import RoadCore
+from fullcar.fmi.slave import FullcarSlave
 
 
-class RoadInput(Fmi2Slave):
+class RoadInput(FullcarSlave):
     """Road excitation z01..z04 for the full-vehicle plant."""
 
     description = "Road profile under the four wheels (white noise, ISO 8608, bump, sine, zero)"
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.binding = attach(self, RoadCore())
-
-    def do_step(self, current_time, step_size):
-        return self.binding.do_step(current_time, step_size)
+    core_path = "road:RoadCore"  # fullcar.fmi.cores: imported at instantiation, after the requirement check

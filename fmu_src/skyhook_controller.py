@@ -6,20 +6,11 @@ what a variable damper can give (``mode = semi_active``: u_i vr_i >= 0, |u_i| <=
 Signs and the power argument: ``fullcar.skyhook``. It also accepts LqgController's parameters
 (unused except u_max and sample_period), so it swaps into systems and scenarios written for it.
 """
-from pythonfmu import Fmi2Slave
-
-from fullcar.binding import attach
-from fullcar.cores import SkyhookCore
+from fullcar.fmi.slave import FullcarSlave
 
 
-class SkyhookController(Fmi2Slave):
+class SkyhookController(FullcarSlave):
     """Skyhook/groundhook suspension control, active or semi-active."""
 
     description = "Sampled skyhook/groundhook suspension controller, active or semi-active"
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.binding = attach(self, SkyhookCore())
-
-    def do_step(self, current_time, step_size):
-        return self.binding.do_step(current_time, step_size)
+    core_path = "skyhook:SkyhookCore"  # fullcar.fmi.cores: imported at instantiation, after the requirement check

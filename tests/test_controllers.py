@@ -390,7 +390,7 @@ def test_fmus_apply_their_design_laws(fmus):
     """Each FMU's force for known inputs equals its law computed here: u = -K (x, z0) with design_lqr's K,
     u = -Kc y with design_output_feedback's Kc, the skyhook law in both modes (rtol 1e-9). Checks the
     wiring of every input to its place in the law."""
-    from fullcar.interface import lqr_controller_vars, output_feedback_controller_vars, skyhook_controller_vars
+    from fullcar.fmi.variables import lqr_controller_vars, output_feedback_controller_vars, skyhook_controller_vars
 
     rng = np.random.default_rng(8)
     p, s = VehicleParams(), LqgSettings(q1=0.5)
@@ -418,7 +418,7 @@ def test_fmus_apply_their_design_laws(fmus):
 def test_new_fmus_state_round_trip(fmus):
     """get/set FMU state (and serialization) restore the held force and the sample clock exactly."""
     from fmu_helpers import open_fmu
-    from fullcar.interface import lqr_controller_vars, output_feedback_controller_vars, skyhook_controller_vars
+    from fullcar.fmi.variables import lqr_controller_vars, output_feedback_controller_vars, skyhook_controller_vars
 
     tables = dict(zip(NEW_FMUS, (lqr_controller_vars, output_feedback_controller_vars, skyhook_controller_vars)))
     rng = np.random.default_rng(9)

@@ -11,6 +11,7 @@ from fmpy.validation import validate_fmu
 
 import build_fmu
 from fmu_helpers import open_fmu
+from harness.archives import unpack
 
 SENSORS = ["zr1", "zr2", "zr3", "zr4", "acc5", "v6", "v7"]
 
@@ -24,7 +25,7 @@ def test_every_fmu_validates(fmus):
 
 
 def test_model_description_is_complete(fmus):
-    """Units, dependencies and capability flags are written from fullcar.interface."""
+    """Units, dependencies and capability flags are written from fullcar.fmi.variables."""
     md = read_model_description(str(fmus["VehiclePlant"]))
     by_name = {v.name: v for v in md.modelVariables}
     assert by_name["z6"].unit == "rad" and by_name["m"].unit == "kg" and by_name["acc5"].unit == "m/s2"
@@ -60,7 +61,7 @@ def test_rebuild_is_idempotent(fmus, tmp_path):
 def test_plant_settles_on_a_raised_road_in_simulate_fmu(fmus):
     """Closed form: all four wheels raised by h, the whole car rises by h at rest (no gravity term)."""
     h = 0.01
-    result = simulate_fmu(str(fmus["VehiclePlant"]), stop_time=8.0, step_size=1e-3, output_interval=0.1,
+    result = simulate_fmu(str(unpack(fmus["VehiclePlant"], "fmu")), stop_time=8.0, step_size=1e-3, output_interval=0.1,
                           start_values={"z01": h, "z02": h, "z03": h, "z04": h},
                           output=["z1", "z3", "z5", "z6", "z7"])
     last = result[-1]
@@ -72,7 +73,7 @@ def test_plant_settles_on_a_raised_road_in_simulate_fmu(fmus):
 def test_road_bump_in_simulate_fmu(fmus):
     """Closed form: a cosine bump of height 0.05 m reaches its peak under the front wheels at
     t = (position + length/2) / speed, and under the rear wheels wheelbase/speed later."""
-    result = simulate_fmu(str(fmus["RoadInput"]), stop_time=2.0, step_size=1e-3, output_interval=1e-3,
+    result = simulate_fmu(str(unpack(fmus["RoadInput"], "fmu")), stop_time=2.0, step_size=1e-3, output_interval=1e-3,
                           start_values={"profile": "bump", "speed": 10.0, "bump_position": 5.0,
                                         "bump_length": 1.0, "bump_height": 0.05, "wheelbase": 2.8})
     t = result["time"]

@@ -32,61 +32,18 @@ import numpy as np
 from scipy.linalg import expm, matrix_balance, solve_discrete_lyapunov
 
 from .linear import linearize
-from .model import N_CORNER, N_DOF, N_STATE
-from .params import ParameterError, VehicleParams
-from .road import ISO8608_N0 as ISO_N0
+from .lqg_runtime import LqgRuntime  # noqa: F401 - the runtime of this design, also named here
+from .lqg_settings import SENSOR_NAMES, LqgSettings
+from .model import N_CORNER, N_STATE
+from .params import VehicleParams
 from .threads import single_threaded
+from .zoh import zoh, zoh_block
 
 N_AUG = N_STATE + N_CORNER  # vehicle states plus one road state per wheel
-SENSOR_NAMES: tuple[str, ...] = ("zr1", "zr2", "zr3", "zr4", "acc5", "v6", "v7")
 
 
 class DesignError(ValueError):
     """The controller design is not computable, not observable or not stabilizing."""
-
-
-@dataclass(frozen=True)
-class LqgSettings:
-    """Weights, sampling, design road model, noise and actuator limit of the LQG controller.
-
-    Sensor noise values are standard deviations of the sampled measurement noise.
-    """
-
-    q1: float = 0.1  # weight on body heave acceleration^2 [1/(m/s2)^2 per s]
-    q2: float = 9.0  # weight on each suspension deflection^2
-    q3: float = 3600.0  # weight on each tire deflection^2
-    q4: float = 2.25e-6  # weight on each actuator force^2
-    sample_period: float = 1e-3  # [s]
-    speed: float = 20.0  # [m/s] speed of the design road model
-    road_roughness: float = 256e-6  # [m^3] Gd(n0) of the design road model (ISO 8608 class C)
-    road_cutoff: float = 0.01  # [cycles/m] corner n_c of the road shaping filter
-    noise_zr: float = 1e-4  # [m] suspension deflection sensor
-    noise_acc: float = 0.05  # [m/s2] body heave accelerometer
-    noise_rate: float = 1e-3  # [rad/s] pitch and roll rate gyros
-    u_max: float = 5000.0  # [N] actuator force limit (saturation)
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                raise ParameterError(f"parameter {f.name} = {value!r} is not a finite number")
-            if f.name in ("q1", "q2", "q3") and value < 0.0:
-                raise ParameterError(f"parameter {f.name} = {value!r} must be >= 0")
-            if f.name not in ("q1", "q2", "q3") and value <= 0.0:
-                raise ParameterError(f"parameter {f.name} = {value!r} must be > 0")
-            if abs(value) > 1e12:
-                # beyond this the discretization overflows and the error would name something else
-                raise ParameterError(f"parameter {f.name} = {value!r} is implausibly large (> 1e12)")
-
-    @property
-    def road_intensity(self) -> float:
-        """White-noise intensity W [m^2/s] of the road shaping filter at the design speed."""
-        return 2.0 * math.pi**2 * self.road_roughness * ISO_N0**2 * self.speed
-
-    @property
-    def road_corner(self) -> float:
-        """Corner wc [rad/s] of the road shaping filter."""
-        return 2.0 * math.pi * self.speed * self.road_cutoff
 
 
 @dataclass(frozen=True)
@@ -165,12 +122,10 @@ def zoh_cost(A: np.ndarray, B: np.ndarray, W: np.ndarray, T: float):
     Returns Phi, Gamma and the discrete weights Q, R, N with
     sum_k x_k'Q x_k + 2 x_k'N u_k + u_k'R u_k = integral of the continuous cost (Van Loan, 1978).
     """
-    n, m = B.shape
-    abar = np.zeros((n + m, n + m))
-    abar[:n, :n], abar[:n, n:] = A, B
-    e = expm(abar * T)
-    wd = gramian_integral(abar, W, T)
-    return e[:n, :n], e[:n, n:], wd[:n, :n], wd[n:, n:], wd[:n, n:]
+    n = B.shape[0]
+    Phi, Gamma = zoh(A, B, T)
+    wd = gramian_integral(zoh_block(A, B), W, T)
+    return Phi, Gamma, wd[:n, :n], wd[n:, n:], wd[:n, n:]
 
 
 @single_threaded
@@ -475,50 +430,3 @@ def closed_loop_matrix(d: LqgDesign) -> np.ndarray:
     top = np.hstack((Phi + Gam @ ux, Gam @ uh))
     bottom = np.hstack((Phi @ M @ C + Gam @ ux, Phi @ (np.eye(n) - M @ C) + Gam @ uh))
     return np.vstack((top, bottom))
-
-
-class LqgRuntime:
-    """The running controller: estimator state and the control law, sample by sample."""
-
-    def __init__(self, design: LqgDesign):
-        self.design = design
-        self.x_prior = np.zeros(N_AUG)
-        self.u = np.zeros(N_CORNER)
-        self.saturated_samples = 0
-        self.samples = 0
-
-    def sample(self, y: np.ndarray, enabled: bool = True) -> np.ndarray:
-        """Measurement update with sensors ``y`` (SENSOR_NAMES order); returns the new force u.
-
-        With ``enabled`` False the force is zero, and the estimator goes on tracking the
-        plant with that zero force, so switching on later starts from a good estimate.
-        """
-        d = self.design
-        innovation = y - d.model.C @ self.x_prior - d.model.D @ self.u
-        x_post = self.x_prior + d.M @ innovation
-        u = -d.K @ x_post if enabled else np.zeros_like(self.u)
-        limit = d.settings.u_max
-        if np.any(np.abs(u) > limit):
-            self.saturated_samples += 1
-            u = np.clip(u, -limit, limit)
-        self.samples += 1
-        self.u = u
-        self.x_prior = d.Phi @ x_post + d.Gamma @ u
-        return u
-
-    def predict(self) -> None:
-        """Time update over one sample period with u held (no measurement available)."""
-        d = self.design
-        self.x_prior = d.Phi @ self.x_prior + d.Gamma @ self.u
-
-    def get_state(self) -> dict:
-        """Internal state for FMU get/set state."""
-        return {"x_prior": self.x_prior.tolist(), "u": self.u.tolist(),
-                "saturated_samples": self.saturated_samples, "samples": self.samples}
-
-    def set_state(self, state: dict) -> None:
-        """Restore what ``get_state`` returned."""
-        self.x_prior = np.array(state["x_prior"], dtype=float)
-        self.u = np.array(state["u"], dtype=float)
-        self.saturated_samples = int(state["saturated_samples"])
-        self.samples = int(state["samples"])

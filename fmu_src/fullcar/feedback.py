@@ -1,4 +1,4 @@
-"""Static feedback laws: the optimal static output feedback u = -Kc y, and their runtime.
+"""The optimal static output feedback u = -Kc y (its runtime, ``StaticGainRuntime``, is in ``fullcar.laws``).
 
 The paper obtains "a Kc matrix of the output feedback" for limited state feedback. Here Kc
 minimizes the same expected cost per sample as the LQG and LQR designs (``fullcar.design``:
@@ -36,6 +36,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .design import DesignError, LqgSettings, SampledModel, sampled_model, solve_dlyap
+from .laws import SampledLaw, StaticGainRuntime  # noqa: F401 - the runtime of these designs, also named here
 from .params import VehicleParams
 from .threads import single_threaded
 
@@ -280,50 +281,3 @@ def design_output_feedback(p: VehicleParams, s: LqgSettings, sensor_noise: bool 
     sm = sampled_model(p, s)
     return OutputFeedbackDesign(sampled=sm,
                                 result=optimal_output_feedback(OutputFeedbackProblem.from_sampled(sm, sensor_noise)))
-
-
-class SampledLaw:
-    """A memoryless sampled control law u = law(y), clipped at +-u_max (each clipping sample counted).
-
-    Subclasses define ``law``; the FMU cores call ``sample`` at each sample instant.
-    """
-
-    def __init__(self, n_inputs: int, u_max: float):
-        self.u_max = float(u_max)
-        self.u = np.zeros(n_inputs)
-        self.saturated_samples = 0
-        self.samples = 0
-
-    def law(self, y: np.ndarray) -> np.ndarray:  # pragma: no cover - overridden
-        raise NotImplementedError
-
-    def sample(self, y: np.ndarray, enabled: bool = True) -> np.ndarray:
-        """The force for measurement ``y`` (zero when not ``enabled``)."""
-        u = self.law(y) if enabled else np.zeros_like(self.u)
-        if np.any(np.abs(u) > self.u_max):
-            self.saturated_samples += 1
-            u = np.clip(u, -self.u_max, self.u_max)
-        self.samples += 1
-        self.u = u
-        return u
-
-    def get_state(self) -> dict:
-        """Internal state for FMU get/set state."""
-        return {"u": self.u.tolist(), "saturated_samples": self.saturated_samples, "samples": self.samples}
-
-    def set_state(self, state: dict) -> None:
-        """Restore what ``get_state`` returned."""
-        self.u = np.array(state["u"], dtype=float)
-        self.saturated_samples = int(state["saturated_samples"])
-        self.samples = int(state["samples"])
-
-
-class StaticGainRuntime(SampledLaw):
-    """u = -K y (the LQR on the measured state, the output feedback on the sensors)."""
-
-    def __init__(self, K: np.ndarray, u_max: float):
-        self.K = np.asarray(K, dtype=float)
-        super().__init__(self.K.shape[0], u_max)
-
-    def law(self, y: np.ndarray) -> np.ndarray:
-        return -self.K @ y

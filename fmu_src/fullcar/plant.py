@@ -2,8 +2,8 @@
 
 Inputs are held constant over a step, as a co-simulation master applies them. The
 nonlinear model is integrated with classical Runge-Kutta 4 on equal substeps no longer
-than ``max_substep``; the linear model is advanced exactly by its zero-order-hold
-transition matrix.
+than ``max_substep`` (numpy only); the linear model is advanced exactly by its zero-order-hold
+transition matrix (``fullcar.zoh``, which needs scipy).
 """
 from __future__ import annotations
 
@@ -12,11 +12,11 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg import expm
 
-from .linear import OUTPUT_NAMES, linearize
-from .model import N_CORNER, N_DOF, N_STATE, FullCarModel
+from .linear import linearize
+from .model import N_DOF, N_STATE, FullCarModel
 from .params import VehicleParams
+from .zoh import expm_function, zoh
 
 # A deflection beyond this [m] means the run has left any physical meaning.
 DIVERGENCE_LIMIT = 1e3
@@ -54,6 +54,8 @@ class Plant:
         self.settings = settings
         self.model = FullCarModel(params, linear=settings.linear)
         self._linear = linearize(params) if settings.linear else None
+        if settings.linear:
+            expm_function()  # ImportError now, when the plant is built, if scipy is missing
         self._transitions: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # step -> (Phi, Gamma), linear
         self._x: list[float] = [0.0] * N_STATE  # the state as floats: the integrator's working form
         self._state: np.ndarray | None = None
@@ -134,11 +136,4 @@ def _floats(values) -> list:
 @lru_cache(maxsize=16)
 def _zoh(a_bytes: bytes, b_bytes: bytes, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order-hold discretization (cached on the matrices' bytes and the step)."""
-    A = np.frombuffer(a_bytes).reshape(N_STATE, N_STATE)
-    B = np.frombuffer(b_bytes).reshape(N_STATE, -1)
-    n, m = B.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n] = A * dt
-    block[:n, n:] = B * dt
-    e = expm(block)
-    return e[:n, :n].copy(), e[:n, n:].copy()
+    return zoh(np.frombuffer(a_bytes).reshape(N_STATE, N_STATE), np.frombuffer(b_bytes).reshape(N_STATE, -1), dt)

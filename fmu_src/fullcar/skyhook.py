@@ -29,7 +29,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .feedback import SampledLaw
+from .laws import SampledLaw
 from .model import N_CORNER, N_DOF, lever_arms
 from .params import ParameterError, VehicleParams
 

@@ -13,7 +13,8 @@ are not a state (random, truncated, empty, not UTF-8, not JSON, not an object) d
 *refused* state, ``{"refused": <why>}``. fmi2DeSerializeFMUstate then returns OK (the glue has
 no other non-fatal status there, and the class method cannot log for an instance), and
 fmi2SetFMUstate with that state is refused with an Error message saying why, the instance
-keeping the state it had. Content is checked when a state is set (``fullcar.binding``).
+keeping the state it had. Content is checked when a state is set (:func:`check`, called by
+``fullcar.fmi.slave``).
 """
 from __future__ import annotations
 
@@ -122,3 +123,58 @@ def same_shape(value: Any, reference: Any, where: str) -> None:
             raise StateRefused(f"{where} = {value!r} is not a string")
     elif value != reference:
         raise StateRefused(f"{where} = {value!r}, expected {reference!r}")
+
+
+def check(state: Any, fmu: str, core: Any) -> None:
+    """Raise StateRefused unless ``state`` is a state the FMU ``fmu`` with ``core`` could have been in.
+
+    The structure must be this FMU's (the keys, list lengths and kinds of its own current
+    state), every number finite, every value of the type and range of its variable, and the
+    clocks consistent (``time >= start_time``; each core checks its own, ``Core.check_state``).
+    """
+    if not isinstance(state, dict):
+        raise StateRefused(f"a state is an object, not {type(state).__name__}")
+    if REFUSED in state:
+        raise StateRefused(str(state[REFUSED]))
+    problem = key_problems("not a state of this FMU", state, KEYS)
+    if problem:
+        raise StateRefused(problem)
+    if state["fmu"] != fmu:
+        raise StateRefused(f"fmu = {state['fmu']!r}: a state of another FMU, not of this {fmu}")
+    if state["format"] != FORMAT:
+        raise StateRefused(f"format = {state['format']!r}: this {fmu} reads format {FORMAT}")
+    if state["phase"] not in PHASES:
+        raise StateRefused(f"phase {state['phase']!r} is not one of {', '.join(PHASES)}")
+    time = real(state["time"], "time")
+    start = real(state["start_time"], "start_time")
+    if time < start:
+        raise StateRefused(f"time = {time!r} is before start_time = {start!r}")
+    if state["phase"] in ("instantiated", "initialization") and time != start:
+        raise StateRefused(f"phase {state['phase']} at time = {time!r}: nothing steps before "
+                           f"start_time = {start!r}")
+    values = state["values"]
+    if not isinstance(values, dict):
+        raise StateRefused(f"values is a {type(values).__name__}, expected an object")
+    problem = key_problems("values", values, core.values)
+    if problem:
+        raise StateRefused(problem)
+    for var in core.variables:
+        if var.name in values:
+            _check_value(var, values[var.name])
+    same_shape(state["core"], core.get_state(), "core")
+
+
+def _check_value(var: Any, value: Any) -> None:
+    """A restored value must be what a set of that variable could have stored."""
+    if var.type == "Real":
+        x = real(value, f"values.{var.name}")
+        if (var.min is not None and x < var.min) or (var.max is not None and x > var.max):
+            raise StateRefused(f"values.{var.name} = {x!r} is outside its range [{var.min}, {var.max}]")
+    elif var.type == "Integer":
+        if isinstance(value, bool) or not isinstance(value, int) or not -2**31 <= value < 2**31:
+            raise StateRefused(f"values.{var.name} = {value!r} is not a 32-bit integer")
+    elif var.type == "Boolean":
+        if not isinstance(value, bool):
+            raise StateRefused(f"values.{var.name} = {value!r} is not a boolean")
+    elif not isinstance(value, str):
+        raise StateRefused(f"values.{var.name} = {value!r} is not a string")
