@@ -335,12 +335,35 @@ def test_structure_problems_are_listed_together(master_fmus, tmp_path):
         assert expected in message
 
 
+def test_validate_lists_problems_with_their_locations(master_fmus, tmp_path):
+    """Specified behaviour (harness.cosim.validate): validate(system) gives one Problem per fault,
+    with its location (component, parameter or connection) apart from the message, in the order
+    components, start values, connections; validate_system is the same as text; a fine system
+    has none."""
+    from harness.cosim import Problem, validate, validate_system
+
+    assert validate(source_gain(master_fmus)) == []
+    system = System("bad", [Component("src", master_fmus["source"], {"slope": True}),
+                            Component("src", master_fmus["gain"]),
+                            Component("gain", tmp_path / "missing.fmu")],
+                    [Connection("src", "y", "gain", "u")])
+    problems = validate(system)
+    assert all(isinstance(p, Problem) for p in problems)
+    assert [(p.location, p.message) for p in problems] == [
+        ("", "component name 'src' is empty or not unique"),
+        ("component 'src', parameter 'slope'", "expected a Real (number), got True"),
+        ("component 'gain'", f"FMU file {str(tmp_path / 'missing.fmu')!r} does not exist"),
+    ]
+    assert validate_system(system) == [str(p) for p in problems]
+    assert str(problems[1]) == "component 'src', parameter 'slope': expected a Real (number), got True"
+
+
 def test_fmu_kind_and_version_are_checked(master_fmus, tmp_path):
-    """System rules: only FMI 2.0 co-simulation FMUs are accepted (message names component)."""
+    """System rules: only FMI 2.0 and 3.0 co-simulation FMUs are accepted (message names component)."""
     fmi1 = rewrite_model_description(master_fmus["gain"], tmp_path / "fmi1.fmu",
                                      lambda root: root.set("fmiVersion", "1.0"))
     me = rewrite_model_description(master_fmus["gain"], tmp_path / "me.fmu", _model_exchange_only)
-    for fmu, match in [(fmi1, "component 'old': .* is FMI 1.0, the master supports FMI 2.0 only"),
+    for fmu, match in [(fmi1, "component 'old': .* is FMI 1.0, the master supports FMI 2.0 and 3.0 only"),
                        (me, "component 'old': .* does not support co-simulation")]:
         with pytest.raises(SystemStructureError, match=match):
             Master(System("s", [Component("old", fmu)]), RunSettings(stop_time=1.0, step=0.125))

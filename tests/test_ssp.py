@@ -286,8 +286,11 @@ def test_libcosim_loads_runs_and_applies_our_parameter_bindings(fmu_dir, tmp_pat
     archive = export_ssp(system, tmp_path / "active.ssp")
 
     step, stop = 1_000_000, 500_000_000  # ns
-    proc = subprocess.run([sys.executable, "-c", _LIBCOSIM_SCRIPT, str(archive), str(step), str(stop)],
-                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    from harness.verify.tool_temp import tool_env, tool_temp_dir
+
+    with tool_temp_dir("libcosim-") as tmp:  # libcosim unpacks the FMUs under TMPDIR: a path pythonfmu can take
+        proc = subprocess.run([sys.executable, "-c", _LIBCOSIM_SCRIPT, str(archive), str(step), str(stop)],
+                              capture_output=True, text=True, timeout=120, cwd=tmp_path, env=tool_env(tmp))
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert out["ran"] and out["components"] == ["controller", "plant", "road"]
@@ -365,36 +368,43 @@ MUTATIONS = {
     "undeclared connector": (
         ('startConnector="z01" endElement="plant" endConnector="z01"',
          'startConnector="z01" endElement="plant" endConnector="nope"'),
-        r"good\.ssd.*<ssd:Connection road\.z01 -> plant\.nope>.*declares no connector 'nope'"),
+        r"good\.ssd: <ssd:System name='passive'> is invalid:\n  connection road\.z01 -> plant\.nope: "
+        r"component 'plant' has no connector 'nope'"),
     "unknown component": (
         ('endElement="plant" endConnector="z01"', 'endElement="ghost" endConnector="z01"'),
-        r"good\.ssd.*<ssd:Connection road\.z01 -> ghost\.z01>: no component 'ghost'"),
+        r"good\.ssd.*\n  connection road\.z01 -> ghost\.z01: target component 'ghost' is not in the system"),
     "reversed connection": (
         ('startElement="road" startConnector="z01" endElement="plant" endConnector="z01"',
          'startElement="plant" startConnector="z01" endElement="road" endConnector="z01"'),
-        r"good\.ssd.*plant\.z01 must be an output connector, it is 'input'"),
+        r"good\.ssd.*\n  connection plant\.z01 -> road\.z01: plant\.z01 is a input, a connection source must be "
+        r"an output\n  connection plant\.z01 -> road\.z01: road\.z01 is a output, a connection target must be an input"),
     "two drivers": (
         ('startConnector="z02" endElement="plant" endConnector="z02"',
          'startConnector="z02" endElement="plant" endConnector="z01"'),
-        r"good\.ssd.*plant\.z01 has ambiguous dataflow"),
+        r"good\.ssd.*\n  connection road\.z02 -> plant\.z01: input plant\.z01 is driven twice: "
+        r"by road\.z01 -> plant\.z01 and by road\.z02 -> plant\.z01"),
     "duplicate component": (
         ('<ssd:Component name="plant"', '<ssd:Component name="road"'),
-        r"good\.ssd.*<ssd:Component name='road'>: a second component of that name"),
+        r"good\.ssd: [^\n]* is invalid:(\n  .*)*\n  component name 'road' is empty or not unique\n"),
     "schema violation": (
         ('<ssd:Component name="plant"', '<ssd:Component'),
         r"good\.ssd: not a valid SSP 1\.0 SSD: line \d+:.*name"),
     "bad step multiple": (
         ('<Component name="plant" stepMultiple="1"/>', '<Component name="plant" stepMultiple="0"/>'),
-        r"good\.ssd.*org\.fullcar\.stepping.*name='plant' stepMultiple='0'.*not an integer >= 1"),
+        r"good\.ssd.*\n  component 'plant': step_multiple must be an integer >= 1, got 0"),
+    "step multiple not a number": (
+        ('<Component name="plant" stepMultiple="1"/>', '<Component name="plant" stepMultiple="two"/>'),
+        r"good\.ssd.*\n  <ssc:Annotation type='org\.fullcar\.stepping'>, <Component name='plant' stepMultiple='two'>: "
+        r"not an integer"),
     "stepping for unknown component": (
         ('<Component name="plant" stepMultiple="1"/>', '<Component name="ghost" stepMultiple="1"/>'),
-        r"good\.ssd.*<Component name='ghost'>: no such component"),
+        r"good\.ssd.*\n  <ssc:Annotation type='org\.fullcar\.stepping'>, <Component name='ghost'>: no such component"),
     "unparsable integer": (
         ('<ssv:Integer value="1"/>', '<ssv:Integer value="1.5"/>'),
-        r"good\.ssd.*<ssd:Component name='road'>.*<ssv:Parameter name='seed'> ssv:Integer"),
+        r"good\.ssd.*\n  <ssd:Component name='road'>, .*<ssv:Parameter name='seed'> ssv:Integer: invalid literal"),
     "remote source": (
         ('source="../', 'source="http://example.com/'),
-        r"good\.ssd.*<ssd:Component name='road'>: source 'http://example.com/.*only relative references"),
+        r"good\.ssd.*\n  <ssd:Component name='road'>: source 'http://example.com/.*only relative references"),
 }
 
 
@@ -460,21 +470,21 @@ def test_malformed_ssp_archives(tmp_path):
 
 @pytest.mark.parametrize("change, message", [
     (lambda s: s.component("plant").parameters.update(mass=1.0),
-     r"component 'plant': parameter 'mass': the FMU has no such variable"),
+     r"system 'passive' is invalid:\n  component 'plant', parameter 'mass': the FMU has no variable 'mass'"),
     (lambda s: s.component("plant").parameters.update(m="heavy"),
-     r"component 'plant': parameter 'm' \(Real\): expected a Real"),
+     r"component 'plant', parameter 'm': expected a Real"),
     (lambda s: s.component("road").parameters.update(seed=2.5),
-     r"component 'road': parameter 'seed' \(Integer\): expected an Integer"),
+     r"component 'road', parameter 'seed': expected an Integer"),
     (lambda s: s.component("road").parameters.update(z01=0.0),
-     r"component 'road': parameter 'z01'.*is output"),
+     r"component 'road', parameter 'z01': cannot set a start value on a continuous output"),
     (lambda s: setattr(s.component("road"), "step_multiple", 0),
      r"component 'road': step_multiple must be an integer >= 1"),
     (lambda s: s.connections.append(Connection("road", "z01", "plant", "z9")),
-     r"connection road\.z01 -> plant\.z9: the FMU of 'plant' has no variable 'z9'"),
+     r"connection road\.z01 -> plant\.z9: component 'plant' has no variable 'z9'"),
     (lambda s: s.connections.append(Connection("road", "z02", "plant", "z01")),
-     r"plant\.z01 is already driven by road\.z01 -> plant\.z01"),
+     r"input plant\.z01 is driven twice: by road\.z01 -> plant\.z01 and by road\.z02 -> plant\.z01"),
     (lambda s: s.connections.append(Connection("plant", "u1", "road", "z01")),
-     r"plant\.u1 must be an output, it is input"),
+     r"plant\.u1 is a input, a connection source must be an output"),
     (lambda s: setattr(s.component("road"), "fmu", Path("/nowhere/RoadInput.fmu")),
      r"component 'road': FMU file '/nowhere/RoadInput.fmu' does not exist"),
 ])
@@ -485,3 +495,91 @@ def test_writing_an_inconsistent_system_raises(fmu_dir, tmp_path, change, messag
     with pytest.raises(SystemStructureError, match=message):
         write_ssd(system, tmp_path / "x.ssd")
     assert not (tmp_path / "x.ssd").exists()
+
+
+# --------------------------------------------------------------------------------------
+# One validation and one coercion for the master, SSP writing and SSP reading
+# --------------------------------------------------------------------------------------
+
+
+def test_every_problem_of_a_written_system_is_listed_at_once(fmu_dir, tmp_path):
+    """Specified behaviour (harness.cosim.validate): one error lists every problem, each with
+    its place, in the order components, start values, connections; the same lines as
+    validate_system gives for the system (one set of rules). Nothing is written."""
+    from harness.cosim import validate_system
+
+    system = shipped_system_definition("passive", fmu_dir)
+    system.component("road").step_multiple = 0
+    system.component("plant").parameters.update(mass=1.0, m="heavy")
+    system.connections.append(Connection("road", "z02", "plant", "z01"))
+    with pytest.raises(SystemStructureError) as info:
+        write_ssd(system, tmp_path / "x.ssd")
+    lines = str(info.value).splitlines()
+    assert lines[0] == "system 'passive' is invalid:"
+    assert [line.strip() for line in lines[1:]] == [
+        "component 'road': step_multiple must be an integer >= 1, got 0",
+        "component 'plant', parameter 'mass': the FMU has no variable 'mass'",
+        "component 'plant', parameter 'm': expected a Real (number), got 'heavy'",
+        "connection road.z02 -> plant.z01: input plant.z01 is driven twice: by road.z01 -> plant.z01 "
+        "and by road.z02 -> plant.z01",
+    ]
+    assert validate_system(system) == [line.strip() for line in lines[1:]]
+    assert not (tmp_path / "x.ssd").exists()
+
+
+def test_every_problem_of_an_ssd_is_listed_at_once(good_ssd):
+    """Specified behaviour: past the schema check, read_ssd collects every problem (a bad
+    value, an undeclared connector, a bad step multiple) into one error naming the file."""
+    text = good_ssd.read_text()
+    for old, new in (('<ssv:Integer value="1"/>', '<ssv:Integer value="4294967301"/>'),
+                     ('endElement="plant" endConnector="z01"', 'endElement="plant" endConnector="nope"'),
+                     ('<Component name="plant" stepMultiple="1"/>', '<Component name="plant" stepMultiple="0"/>')):
+        assert old in text
+        text = text.replace(old, new, 1)
+    good_ssd.write_text(text)
+    with pytest.raises(SystemStructureError) as info:
+        read_ssd(good_ssd)
+    lines = str(info.value).splitlines()
+    assert lines[0].endswith("good.ssd: <ssd:System name='passive'> is invalid:") and len(lines) == 4
+    assert "<ssv:Parameter name='seed'> ssv:Integer: the Integer value 4294967301 does not fit in 32 bits" in lines[1]
+    assert lines[2].strip() == "component 'plant': step_multiple must be an integer >= 1, got 0"
+    assert lines[3].strip() == "connection road.z01 -> plant.nope: component 'plant' has no connector 'nope'"
+
+
+@pytest.mark.parametrize("value, words", [(10**400, "beyond the range of a double"), (2**31, "does not fit in 32 bits"),
+                                          (True, "expected a Real"), ("7", "expected a Real")])
+def test_start_values_are_coerced_alike_by_the_master_and_write_ssd(fmu_dir, tmp_path, value, words):
+    """Source of truth: harness.cosim.values.coerce, the one coercion. A value the master refuses for
+    road.speed (Real) or road.seed (Integer) is refused by write_ssd with the same message (10**400
+    escaped write_ssd as an OverflowError before: float(10**400) raises)."""
+    from harness.cosim import validate_system
+
+    name = "seed" if words == "does not fit in 32 bits" else "speed"
+    system = System("v", [Component("road", fmu_dir / "RoadInput.fmu", {name: value})])
+    master_lines = validate_system(system)
+    assert len(master_lines) == 1 and words in master_lines[0]
+    with pytest.raises(SystemStructureError) as info:
+        write_ssd(system, tmp_path / "v.ssd")
+    assert str(info.value).splitlines()[1].strip() == master_lines[0]
+
+
+@pytest.mark.parametrize("value, master_refuses, ssp_refuses", [
+    (math.inf, True, False),        # an FMU input or parameter must be finite; xs:double has INF
+    (math.nan, True, False),
+    ("a\x01b", False, True),        # C takes it; XML 1.0 cannot store U+0001
+    ("a\x00b", True, True),         # C would cut it at the NUL; XML cannot store it either
+])
+def test_value_rules_differ_only_in_what_may_be_stored(fmu_dir, tmp_path, value, master_refuses, ssp_refuses):
+    """Specified behaviour (harness.cosim.values): FMU_VALUES and SSP_VALUES differ exactly in non-finite
+    Reals (allowed in SSP files) and XML-invalid characters (refused in SSP files)."""
+    from harness.cosim import validate_system
+
+    name = "speed" if isinstance(value, float) else "profile"
+    system = System("v", [Component("road", fmu_dir / "RoadInput.fmu", {name: value})])
+    assert bool(validate_system(system)) is master_refuses
+    try:
+        write_ssd(system, tmp_path / "v.ssd")
+        refused = False
+    except SystemStructureError as exc:
+        refused = f"parameter {name!r}" in str(exc)
+    assert refused is ssp_refuses

@@ -83,7 +83,7 @@ def _broken_fmus(fmus, tmp: Path) -> dict[str, tuple[Path, str]]:
         "no modelDescription": (no_md, "has no modelDescription.xml"),
         "modelDescription not XML": (bad_xml, "is not XML with an fmiVersion"),
         "FMI 1.0": (rewrite(plant, tmp / "fmi1.fmu", lambda r: r.set("fmiVersion", "1.0")),
-                    "is FMI 1.0, the master supports FMI 2.0 only"),
+                    "is FMI 1.0, the master supports FMI 2.0 and 3.0 only"),
         "model exchange only": (rewrite(plant, tmp / "me.fmu", model_exchange_only),
                                 "does not support co-simulation"),
     }

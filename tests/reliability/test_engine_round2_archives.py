@@ -26,7 +26,8 @@ from pathlib import Path
 
 import pytest
 
-from harness import archives, master
+from harness.cosim import cache as archives  # the module that holds the cache state
+from harness.cosim import files as engine_files  # ... and the unpacked copies of this process
 from harness.archives import ArchiveLimits, check_archive, private_cache_root, unpack
 from harness.errors import ArchiveError, CacheError, SystemStructureError
 from harness.master import Master, RunSettings, load_model_description
@@ -52,8 +53,8 @@ def safe_tmp(tmp_path):
 def own_cache(safe_tmp, monkeypatch):
     cache = safe_tmp / "cache"
     monkeypatch.setenv("FULLCAR_CACHE_DIR", str(cache))
-    monkeypatch.setattr(master, "_extracted", {})
-    monkeypatch.setattr(master, "_model_descriptions", {})
+    monkeypatch.setattr(engine_files, "_extracted", {})
+    monkeypatch.setattr(engine_files, "_model_descriptions", {})
     return cache
 
 
@@ -345,7 +346,7 @@ def test_cache_is_private_and_content_addressed(exported, fmus, own_cache):
     back = read_ssp(exported)
     entry = Path(back.component("plant").fmu).parents[1]
     assert entry == own_cache / "ssp" / hashlib.sha256(exported.read_bytes()).hexdigest()
-    unzipdir = Path(master._extract(fmus["VehiclePlant"]))
+    unzipdir = Path(engine_files.extract(fmus["VehiclePlant"]))
     assert unzipdir == own_cache / "fmu" / hashlib.sha256(fmus["VehiclePlant"].read_bytes()).hexdigest()
     for folder in (own_cache, own_cache / "ssp", own_cache / "fmu", entry, unzipdir,
                    *[p for p in unzipdir.rglob("*") if p.is_dir()]):
@@ -396,7 +397,7 @@ def test_tampered_fmu_entry_is_unpacked_again(fmus, tamper):
     link: a process that has not used the entry yet (an empty memo) unpacks it again; afterwards every
     file is byte-identical to the archive's member and nothing else is there."""
     path = fmus["PassiveController"]
-    unzipdir = Path(master._extract(path))
+    unzipdir = Path(engine_files.extract(path))
     with zipfile.ZipFile(path) as z:
         members = {i.filename: z.read(i) for i in z.infolist() if not i.is_dir()}
     victim = unzipdir / next(n for n in members if n.startswith("resources/") and n.endswith(".py"))
@@ -409,8 +410,8 @@ def test_tampered_fmu_entry_is_unpacked_again(fmus, tamper):
     else:
         victim.unlink()
         victim.symlink_to(path)
-    master._extracted.clear()
-    assert Path(master._extract(path)) == unzipdir
+    engine_files._extracted.clear()
+    assert Path(engine_files.extract(path)) == unzipdir
     found = {p.relative_to(unzipdir).as_posix(): p for p in unzipdir.rglob("*") if not p.is_dir()}
     assert set(found) == set(members)
     assert all(not p.is_symlink() and p.read_bytes() == members[n] for n, p in found.items())
@@ -523,9 +524,9 @@ def test_bytecode_of_a_module_the_archive_does_not_hold_is_not_accepted(fmus):
     """A .pyc in a __pycache__ folder for a source the archive does not hold (a planted module) makes the
     entry not match: it is unpacked again and the file is gone."""
     path = fmus["PassiveController"]
-    unzipdir = Path(master._extract(path))
+    unzipdir = Path(engine_files.extract(path))
     planted = unzipdir / "resources" / "__pycache__" / "sitecustomize.cpython-311.pyc"
     planted.parent.mkdir(exist_ok=True)
     planted.write_bytes(b"\x00" * 16)
-    master._extracted.clear()
-    assert Path(master._extract(path)) == unzipdir and not planted.exists()
+    engine_files._extracted.clear()
+    assert Path(engine_files.extract(path)) == unzipdir and not planted.exists()

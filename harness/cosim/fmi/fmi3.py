@@ -1,0 +1,141 @@
+"""FMI 3.0 co-simulation instances on FMPy's ``FMU3Slave``.
+
+What differs from FMI 2.0, and why it is done this way (FMPy 0.3.32, pythonfmu3 0.3.4):
+
+* Instantiated with the raw ``fmi3InstantiateCoSimulation``: FMPy's ``instantiate`` passes a NULL
+  ``instanceEnvironment``, and the one logger dispatches by it. ``eventModeUsed`` and
+  ``earlyReturnAllowed`` are false (pythonfmu3 has no event mode for co-simulation).
+* The step loop calls the raw ``fmi3DoStep``: FMPy's ``doStep`` raises for every status above
+  warning, discard included, and the flags it returns would be lost. ``terminateSimulation``
+  ends the run with an FmuError naming it (the master does not end runs early).
+* Get/set take the number of values besides the number of value references; only scalars are
+  exchanged, so both are the same. Only the accessors of the types a model description
+  declares are ever called: pythonfmu3 aborts the host process (SIGABRT) on the others.
+* Enumerations are exchanged as Int64, Booleans as C ``bool`` (group ``Bool``).
+* No tolerance, the start and stop time go to ``fmi3EnterInitializationMode``.
+"""
+from __future__ import annotations
+
+import os
+from ctypes import byref, c_bool, c_char_p, c_double
+from typing import Any, Callable, Sequence
+
+from fmpy.fmi3 import FMU3Slave, fmi3InstanceEnvironment, fmi3IntermediateUpdateCallback, fmi3ValueReference
+
+from ..errors import FmuError
+from ..variables import FMI3_GROUPS, VariableInfo
+from .base import Instance, value_references
+from .log import FMI3_LOGGER, register
+
+__all__ = ["Fmi3Instance"]
+
+_ACCESSOR = {group: ("Boolean" if group == "Bool" else group) for group in FMI3_GROUPS}
+_SETTER_OF_TYPE = {"Enumeration": "Int64"}  # other types: the setter of their own name
+_NO_VARIABLES = (fmi3ValueReference * 0)()
+
+
+class Fmi3Instance(Instance):
+    """An FMI 3.0 co-simulation instance (groups Float64 ... UInt64, Bool)."""
+
+    prefix = "fmi3"
+
+    def __init__(self, model) -> None:
+        super().__init__(model)
+        self._times: tuple[float | None, float | None] = (None, None)  # set by setup_experiment
+        self._flags = (c_bool(), c_bool(), c_bool(), c_double())
+
+    def function_name(self, kind: str, group: str) -> str:
+        return f"fmi3{kind}{_ACCESSOR.get(group, group)}"
+
+    def load(self, logging_on: bool) -> None:
+        md = self.model.md
+        unzipdir = self._unzipdir()
+        try:
+            self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir,
+                                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
+        except Exception as exc:  # FMPy raises plain Exception when the library does not load
+            raise FmuError(f"component {self.name!r}: cannot load the FMU binary of "
+                           f"{str(self.model.path)!r}: {exc}") from exc
+        self.state = "loaded"
+        register(self.environment, self.log)
+        resources = (os.path.join(str(unzipdir), "resources") + os.sep).encode()
+        try:
+            handle = self.fmu.fmi3InstantiateCoSimulation(
+                self.name.encode(), (md.guid or "").encode(), resources, False, bool(logging_on), False, False,
+                _NO_VARIABLES, 0, fmi3InstanceEnvironment(self.environment), FMI3_LOGGER,
+                fmi3IntermediateUpdateCallback())
+        except Exception as exc:  # noqa: BLE001 - whatever the library raised, the instance is not there
+            raise self.error("fmi3InstantiateCoSimulation", None, None) from exc
+        if not handle:
+            raise self.error("fmi3InstantiateCoSimulation", None, None)
+        self.fmu.component = self.handle = handle
+        self.state = "instantiated"
+        functions = self.fmu._functions  # the raw ctypes functions
+        self.raw = {g: (_counted(functions[f"fmi3Get{a}"]), _counted(functions[f"fmi3Set{a}"]))
+                    for g, a in _ACCESSOR.items()}
+        self.do_step = self._stepper(functions["fmi3DoStep"])
+
+    def _stepper(self, raw_step: Callable) -> Callable:
+        event, terminate, early, last = self._flags
+        flags = (byref(event), byref(terminate), byref(early), byref(last))
+
+        def do_step(handle, t, h, no_set_state_prior) -> int:
+            terminate.value = False
+            status = raw_step(handle, t, h, bool(no_set_state_prior), *flags)
+            if terminate.value and status <= 1:
+                raise self._terminated(t)
+            return status
+
+        return do_step
+
+    def _terminated(self, t: float) -> FmuError:
+        text = (f"component {self.name!r}: fmi3DoStep asked to terminate the simulation (terminateSimulation) "
+                f"in the step from t={t:.12g}; the run ends there")
+        lines = self.log.take_errors()
+        if lines:
+            text += "\nFMU log:\n  " + "\n  ".join(line.replace("\n", "\n  ") for line in lines)
+        return FmuError(text)
+
+    def set_value(self, var: VariableInfo, value: Any, t: float | str | None) -> None:
+        accessor = _SETTER_OF_TYPE.get(var.type, var.type)
+        setter = getattr(self.fmu, f"set{accessor}")
+        self.call(f"fmi3Set{accessor}", t, setter, [var.value_reference], [value])
+
+    def read_strings(self, references: Sequence[int], t: float | str | None) -> list[str]:
+        values = (c_char_p * len(references))()
+        status = self.fmu._functions["fmi3GetString"](self.handle, value_references(references), len(references),
+                                                      values, len(references))
+        if status > 1 or self.log.pending:
+            raise self.error("fmi3GetString", status if status > 1 else None, t)
+        return [v.decode("utf-8", "replace") if v is not None else "" for v in values]
+
+    def setup_experiment(self, start_time: float, stop_time: float) -> None:
+        # FMI 3.0 has no setup call: the times go to fmi3EnterInitializationMode
+        self._times = (start_time, stop_time)
+
+    def enter_initialization_mode(self, start_time: float) -> None:
+        start, stop = self._times
+        self.call("fmi3EnterInitializationMode", start_time, self.fmu.enterInitializationMode,
+                  None, start_time if start is None else start, stop)
+        self.state = "initializing"
+
+    def exit_initialization_mode(self, start_time: float) -> None:
+        self.call("fmi3ExitInitializationMode", start_time, self.fmu.exitInitializationMode)
+        self.state = "stepping"
+
+    def _free(self, fmu: Any) -> None:
+        # fmi3FreeInstance, not FMPy's freeInstance: the library stays loaded (see the package)
+        fmu.fmi3FreeInstance(self.handle)
+
+    def _state_methods(self) -> tuple[Callable, ...]:
+        fmu = self.fmu
+        return (fmu.getFMUState, fmu.setFMUState, fmu.freeFMUState, fmu.serializeFMUState,
+                fmu.deserializeFMUState)
+
+
+def _counted(function: Callable) -> Callable:
+    """``function(handle, vrs, n, values, n_values)`` as the exchange calls it, ``(handle, vrs, n, values)``."""
+    def call(handle, vrs, n, values, _function=function):
+        return _function(handle, vrs, n, values, n)
+
+    return call

@@ -1,0 +1,269 @@
+"""Writing a :class:`~harness.cosim.system.System` as an SSP 1.0 ``.ssd`` or a self-contained ``.ssp``.
+
+What is written is described in :mod:`harness.cosim.ssp`. The system is checked first by
+:func:`harness.cosim.validate.component_models` (as a description: the FMUs' model descriptions,
+not their binaries), with the SSP's own rules added, and every problem is reported at once.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+from typing import Callable
+from urllib.parse import quote
+
+from lxml import etree
+from pyssp_standard.common_content_ssc import Annotation, TypeBoolean, TypeInteger, TypeReal, TypeString
+from pyssp_standard.ssd import SSD
+from pyssp_standard.ssd import Component as SspComponent
+from pyssp_standard.ssd import Connection as SspConnection
+from pyssp_standard.ssd import Connector as SspConnector
+from pyssp_standard.ssd import ParameterBinding as SspParameterBinding
+from pyssp_standard.ssd import System as SspSystem
+from pyssp_standard.ssp import SSP
+from pyssp_standard.ssv import SSVElem
+from pyssp_standard.unit import BaseUnit, Unit, Units
+
+from ..errors import SystemStructureError
+from ..system import Component, System
+from ..validate import Problem, component_models, raise_problems
+from ..values import SSP_VALUES
+from ..variables import SI_BASE, ComponentModel
+from .common import (FMU_MIME_TYPE, SSD_FILE_NAME, SSV_INTEGER, STEPPING_ANNOTATION, format_value, parameter_type,
+                     ssp_type)
+
+__all__ = ["FmuSource", "export_ssp", "write_ssd"]
+
+FmuSource = Callable[[Component], str]
+
+_CONNECTOR_TYPE = {"Real": TypeReal, "Integer": TypeInteger, "Boolean": TypeBoolean, "String": TypeString}
+
+
+def _relative_source(fmu: Path, base_dir: Path) -> str:
+    """``fmu`` as a URI reference relative to ``base_dir``; a ``file:`` URI if impossible."""
+    target = Path(fmu).resolve()
+    try:
+        rel = os.path.relpath(target, Path(base_dir).resolve())
+    except ValueError:  # another drive (Windows)
+        return target.as_uri()
+    return quote(Path(rel).as_posix())
+
+
+def _unit_attributes(definition: tuple) -> dict[str, float]:
+    """A unit definition as ``ssc:BaseUnit`` attributes (SSP defaults, 0, factor 1, offset 0, left out)."""
+    exponents, factor, offset = definition
+    attributes = {k: e for k, e in zip(SI_BASE, exponents) if e}
+    if factor != 1.0:
+        attributes["factor"] = factor
+    if offset != 0.0:
+        attributes["offset"] = offset
+    return attributes
+
+
+def _ssp_problems(system: System, models: dict[str, ComponentModel]) -> list[Problem]:
+    """What SSP 1.0 cannot store beyond the system's own problems: an integer start value beyond
+    an ``ssv:Integer`` (FMI 3.0's 64-bit types), connections of a variable without an SSP type,
+    and one unit name defined two ways (``ssd:Units`` is one per file)."""
+    problems = []
+    for comp in system.components:
+        model = models.get(comp.name)
+        for name, value in (model.parameter_values if model is not None else {}).items():
+            var = model.variables[name]
+            if ssp_type(var.type) == "Integer" and not SSV_INTEGER[0] <= value <= SSV_INTEGER[1]:
+                problems.append(Problem(f"component {comp.name!r}, parameter {name!r}",
+                                        f"the {var.type} value {value} does not fit in an ssv:Integer "
+                                        f"(32 bits in SSP 1.0)"))
+    for con in system.connections:
+        for comp, var_name in ((con.source, con.source_variable), (con.target, con.target_variable)):
+            var = models[comp].variables.get(var_name) if comp in models else None
+            if var is not None and ssp_type(var.type) is None:
+                problems.append(Problem(f"connection {con}", f"{comp}.{var_name} has unsupported type {var.type}"))
+    defined: dict[str, tuple[str, tuple]] = {}  # unit name -> (first component, its definition)
+    reported: set[tuple[str, str]] = set()
+    for name, model in models.items():
+        for var in model.variables.values():
+            if ssp_type(var.type) == "Real" and var.unit in model.base_units and var.causality in ("input", "output"):
+                definition = model.base_units[var.unit]
+                first = defined.setdefault(var.unit, (name, definition))
+                if first[1] != definition and (var.unit, name) not in reported:
+                    reported.add((var.unit, name))
+                    problems.append(Problem(f"component {name!r}", f"unit {var.unit!r} is defined differently "
+                                                                   f"by the FMU of component {first[0]!r}"))
+    return problems
+
+
+def _build(system: System, fmu_source: FmuSource) -> tuple[SspSystem, Units]:
+    """The pyssp-standard objects of ``system``; SystemStructureError listing every problem.
+
+    Everything is checked here, before a file is opened: pyssp-standard writes its file in
+    ``__exit__`` even when the ``with`` block raised.
+    """
+    where_sys = f"system {system.name!r}"
+    if not system.name:
+        raise SystemStructureError(f"{where_sys}: a system needs a non-empty name")
+    models, problems = component_models(system, runnable=False, rules=SSP_VALUES)
+    problems += _ssp_problems(system, models)
+    raise_problems(problems, where_sys)
+
+    ssp_system = SspSystem(name=system.name)
+    units = Units()
+    stepping = etree.Element("Stepping")  # ssc:Annotation allows one child element
+    for comp in system.components:
+        model = models[comp.name]
+        element = SspComponent()
+        element.name = comp.name
+        element.component_type = FMU_MIME_TYPE
+        source = fmu_source(comp)
+        element.source = source.as_posix() if isinstance(source, Path) else str(source)
+        for var in model.variables.values():  # modelDescription order
+            type_name = ssp_type(var.type)
+            if var.causality not in ("input", "output") or type_name is None or var.shape:
+                continue
+            unit = var.unit if type_name == "Real" and var.unit in model.base_units else None
+            type_ = TypeReal(unit) if type_name == "Real" else _CONNECTOR_TYPE[type_name]()
+            element.connectors.append(SspConnector(name=var.name, kind=var.causality, type_=type_))
+            if unit is not None and unit not in units.units:
+                units.add_unit(Unit(unit, BaseUnit(_unit_attributes(model.base_units[unit]))))
+        if model.parameter_values:
+            values = SSVElem(name=comp.name)
+            for name, value in model.parameter_values.items():
+                fmi_type = model.variables[name].type
+                type_name = ssp_type(fmi_type) or fmi_type
+                values.parameters.append({"name": name, "type_name": type_name,
+                                          "type_value": parameter_type(type_name, format_value(value, type_name))})
+            element.parameter_bindings = [SspParameterBinding(ssv=values)]
+        etree.SubElement(stepping, "Component", name=comp.name, stepMultiple=str(comp.step_multiple))
+        ssp_system.elements.append(element)
+    for conn in system.connections:
+        ssp_system.connections.append(SspConnection(
+            start_element=conn.source, start_connector=conn.source_variable,
+            end_element=conn.target, end_connector=conn.target_variable))
+    if system.components:
+        annotation = Annotation(STEPPING_ANNOTATION)
+        annotation.add_element(stepping)
+        ssp_system.annotations.add_annotation(annotation)
+    return ssp_system, units
+
+
+def _save(ssp_system: SspSystem, units: Units, path: Path) -> None:
+    with SSD(path, mode="w") as ssd:
+        ssd.name = ssp_system.name
+        ssd.version = "1.0"
+        ssd.top_level_metadata.generationTool = "fullcar harness.ssp (pyssp-standard)"
+        ssd.top_level_metadata.generationDateAndTime = ""  # reproducible output
+        ssd.system = ssp_system
+        ssd.units = units
+
+
+def write_ssd(system: System, path: str | os.PathLike, fmu_source: FmuSource | None = None) -> Path:
+    """Write ``system`` as an SSP 1.0 system structure description (``.ssd``).
+
+    Parameters
+    ----------
+    system : System
+        The system; every component's FMU must exist (its connectors and parameter types
+        are read from its modelDescription).
+    path : path-like
+        The ``.ssd`` file to write (parent folders are created).
+    fmu_source : callable, optional
+        ``fmu_source(component) -> str``: the ``source`` attribute (a URI reference) of each
+        component. Default: the FMU's path relative to the folder of ``path`` (percent-
+        encoded, ``/``-separated), or a ``file:`` URI if there is no relative path.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    SystemStructureError
+        Listing every problem: a missing or unreadable FMU, an unknown parameter or one whose
+        value does not fit the FMU variable's type, a connection between unknown variables,
+        of the wrong causality, of different types or units, two connections into one input,
+        a ``step_multiple`` below 1 (the checks of :mod:`harness.cosim.validate`).
+
+    Notes
+    -----
+    See :mod:`harness.cosim.ssp` for the exact content. ``step_multiple`` goes into an
+    ``org.fullcar.stepping`` annotation; parameter values are converted to the FMU
+    variable's type (an ``int`` for a Real becomes a ``float``).
+
+    Examples
+    --------
+    >>> from harness.ssp import shipped_system, write_ssd, read_ssd   # doctest: +SKIP
+    >>> system = shipped_system("active")                               # doctest: +SKIP
+    >>> system.component("road").parameters["profile"] = "bump"         # doctest: +SKIP
+    >>> read_ssd(write_ssd(system, "bump/active.ssd")) == system        # doctest: +SKIP
+    True
+    """
+    path = Path(path)
+    if fmu_source is None:
+        base = path.parent
+        fmu_source = lambda c: _relative_source(c.fmu, base)  # noqa: E731
+    ssp_system, units = _build(system, fmu_source)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _save(ssp_system, units, path)
+    return path
+
+
+def export_ssp(system: System, path: str | os.PathLike) -> Path:
+    """Write ``system`` as a self-contained SSP archive (``.ssp``).
+
+    The archive holds ``SystemStructure.ssd`` (as :func:`write_ssd` writes it, with the
+    parameter values inline) and each FMU as ``resources/<file name>``, referenced as
+    ``source="resources/<file name>"``. Components sharing one FMU file share the resource.
+
+    Parameters
+    ----------
+    system : System
+        The system; its FMUs must exist.
+    path : path-like
+        The ``.ssp`` file to write (replaced if it exists; parent folders are created).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    SystemStructureError
+        As :func:`write_ssd`; also when two different FMU files have the same file name.
+
+    Examples
+    --------
+    >>> from harness.ssp import export_ssp, read_ssp, shipped_system   # doctest: +SKIP
+    >>> archive = export_ssp(shipped_system("passive"), "passive.ssp")  # doctest: +SKIP
+    >>> [c.fmu.name for c in read_ssp(archive).components]              # doctest: +SKIP
+    ['RoadInput.fmu', 'VehiclePlant.fmu', 'PassiveController.fmu']
+    """
+    path = Path(path)
+    resources: dict[str, Path] = {}
+    for comp in system.components:
+        fmu = Path(comp.fmu)
+        other = resources.setdefault(fmu.name, fmu)
+        if other.resolve() != fmu.resolve() and not (
+                other.is_file() and fmu.is_file() and _same_content(other, fmu)):
+            raise SystemStructureError(
+                f"system {system.name!r}: the FMUs {str(other)!r} and {str(fmu)!r} would both "
+                f"be resources/{fmu.name} in the archive")
+    ssp_system, units = _build(system, lambda c: "resources/" + quote(Path(c.fmu).name))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with SSP(path, mode="w") as archive:
+        for fmu in resources.values():
+            archive.add_resource(fmu, overwrite=True)
+        _save(ssp_system, units, archive.unpacked_path / SSD_FILE_NAME)
+    return path
+
+
+def _same_content(a: Path, b: Path) -> bool:
+    return a.stat().st_size == b.stat().st_size and _digest(a) == _digest(b)
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
