@@ -5,7 +5,6 @@ equals the harness's value for value: what it saves is exactly the FMI boundary'
 """
 from __future__ import annotations
 
-import dataclasses
 import time
 
 
@@ -20,6 +19,7 @@ def monolithic_loop(sc, controller: str):
     """
     import numpy as np
 
+    from fullcar.assembly import settings_from_parameters
     from fullcar.design import SENSOR_NAMES, LqgRuntime, LqgSettings, design_lqg
     from fullcar.linear import OUTPUT_NAMES
     from fullcar.params import VehicleParams
@@ -27,21 +27,15 @@ def monolithic_loop(sc, controller: str):
     from fullcar.road import RoadProfile, RoadSettings
 
     params = sc.component_parameters()
-    road = RoadProfile(RoadSettings(**{k: v for k, v in params["road"].items()
-                                       if k in {f.name for f in dataclasses.fields(RoadSettings)}}))
-    plant_values = params["plant"]
-    plant = Plant(VehicleParams.from_mapping({k: v for k, v in plant_values.items()
-                                              if k not in ("linear", "max_substep")}),
-                  PlantSettings(**{k: plant_values[k] for k in ("linear", "max_substep") if k in plant_values}))
+    (rs,) = settings_from_parameters(params["road"], RoadSettings)
+    road = RoadProfile(rs)
+    plant = Plant(*settings_from_parameters(params["plant"], VehicleParams, PlantSettings))
     ctrl = params["controller"]
-    lqg_fields = {f.name for f in dataclasses.fields(LqgSettings)}
     active = controller == "lqg" and bool(ctrl.get("active", True))
     runtime = None
     if controller == "lqg":
-        design_vehicle = VehicleParams.from_mapping({k: v for k, v in ctrl.items()
-                                                     if k not in lqg_fields and k != "active"})
-        runtime = LqgRuntime(design_lqg(design_vehicle, LqgSettings(**{k: v for k, v in ctrl.items()
-                                                                       if k in lqg_fields})))
+        lqg, vehicle = settings_from_parameters(ctrl, LqgSettings, VehicleParams, ignore=("active",))
+        runtime = LqgRuntime(design_lqg(vehicle, lqg))
     settings = sc.run_settings()
     h, n, t0 = settings.step, settings.n_steps, settings.start_time
     if runtime is not None and abs(runtime.design.settings.sample_period - h) > 1e-12 * h:

@@ -12,13 +12,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm, solve_discrete_lyapunov
+from scipy.linalg import solve_discrete_lyapunov
 
 from fullcar.design import N_AUG, SENSOR_NAMES, LqgDesign, LqgSettings
 from fullcar.linear import linearize
 from fullcar.model import N_CORNER, N_DOF, N_STATE, deflection_matrix
 from fullcar.params import VehicleParams
 from fullcar.road import ISO8608_N0, RoadSettings, iso8608_psd
+from fullcar.zoh import zoh
 
 __all__ = [
     "KALMAN_ROAD", "Ensemble", "Prediction", "ensemble_statistics", "model_psd", "predicted_statistics",
@@ -151,11 +152,7 @@ def model_psd(n: np.ndarray, settings: LqgSettings) -> np.ndarray:
 def truth_matrices(step: float = STEP, params: VehicleParams | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order hold of the linear plant: x_{k+1} = Phi_v x_k + Gamma_r r (road held)."""
     lm = linearize(params or VehicleParams())
-    block = np.zeros((N_STATE + N_CORNER, N_STATE + N_CORNER))
-    block[:N_STATE, :N_STATE] = lm.A * step
-    block[:N_STATE, N_STATE:] = lm.Br * step
-    e = expm(block)
-    return e[:N_STATE, :N_STATE], e[:N_STATE, N_STATE:]
+    return zoh(lm.A, lm.Br, step)
 
 
 def road_samples(road: dict, seeds, times: np.ndarray, params: VehicleParams | None = None) -> np.ndarray:

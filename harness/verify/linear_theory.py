@@ -72,6 +72,7 @@ import control
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov, solve_discrete_lyapunov
 
+from fullcar.assembly import settings_from_parameters
 from fullcar.design import SENSOR_NAMES, LqgDesign, LqgSettings, design_lqg
 from fullcar.linear import FORCE_INPUTS, OUTPUT_NAMES, linearize
 from fullcar.model import N_CORNER, N_STATE
@@ -199,8 +200,7 @@ def loop_for(scenario: Scenario, controller: str) -> control.StateSpace:
     if controller == "passive":
         return sampled_loop(p, scenario.step)
     params = scenario.component_parameters()["controller"]
-    settings = LqgSettings(**{k: params[k] for k in LqgSettings.__dataclass_fields__ if k in params})
-    design_vehicle = VehicleParams.from_mapping({k: params[k] for k in p.as_dict()})
+    settings, design_vehicle = settings_from_parameters(params, LqgSettings, VehicleParams, ignore=("active",))
     return sampled_loop(p, scenario.step, design_lqg(design_vehicle, settings))
 
 

@@ -43,6 +43,7 @@ from typing import Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from fullcar.assembly import settings_from_parameters
 from fullcar.design import LqgRuntime, LqgSettings, design_lqg
 from fullcar.model import N_DOF, FullCarModel
 from fullcar.params import VehicleParams
@@ -105,7 +106,7 @@ class Reference:
 
 
 def _road_settings(road: dict, params: VehicleParams) -> RoadSettings:
-    return RoadSettings(**{"wheelbase": params.wheelbase, **road})
+    return settings_from_parameters({"wheelbase": params.wheelbase, **road}, RoadSettings)[0]
 
 
 def _road_kinks(road: RoadSettings, stop_time: float) -> list[float]:
