@@ -2,8 +2,8 @@
 
     fullcar build                        build and validate the FMUs
     fullcar list                         shipped scenarios
-    fullcar run SCENARIO [--controller passive|lqg] [--set key=value ...]
-    fullcar compare SCENARIO [--controllers passive,lqg] [--set key=value ...]
+    fullcar run SCENARIO [--controller passive|lqg] [--set key=value ...] [--out DIR [--force]]
+    fullcar compare SCENARIO [--controllers passive,lqg] [--set key=value ...] [--out DIR [--force]]
     fullcar export-ssp [--system active|passive] [--scenario NAME] [-o FILE]
     fullcar sweep SWEEP [--workers N | --scheduler tcp://host:port] [--out CSV] [--resume]
     fullcar weights [--body-acc A --travel Z --tire T --force F]   q1..q4 from allowed RMS values
@@ -11,6 +11,12 @@
     fullcar bench [--quick]              regenerate docs/performance.md
 
 Errors are one line on stderr (``--debug`` adds the traceback) and a non-zero exit code.
+Every input is checked before anything is run or written. A run longer than ``max_steps``
+(default 1e8 steps) needs ``--allow-long``. An ``--out`` folder that holds another run is
+refused unless ``--force`` (which removes that run's files, as its MANIFEST lists them);
+one folder, or one sweep CSV, takes one process at a time. SIGINT (Ctrl-C), SIGTERM and
+SIGHUP stop a command alike: the run folder is marked INCOMPLETE with what was recorded,
+sweep rows already written stay, and the exit code is 128 + the signal's number.
 """
 from __future__ import annotations
 
@@ -23,11 +29,13 @@ from pathlib import Path
 from .errors import HarnessError
 
 
+_ALLOW_LONG = "max_steps=inf"
+
+
 def _scenario(args):
     from .scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
-    return scenario.with_overrides(args.set) if args.set else scenario
+    return load_scenario(args.scenario, ([_ALLOW_LONG] if args.allow_long else []) + list(args.set))
 
 
 def cmd_build(args) -> int:
@@ -57,7 +65,7 @@ def cmd_run(args) -> int:
 
     scenario = _scenario(args)
     ensure_fmus()
-    folder = compare(scenario, [args.controller], args.out, progress=True)
+    folder = compare(scenario, [args.controller], args.out, progress=True, replace=args.force)
     print(f"results: {folder}")
     return 0
 
@@ -70,7 +78,7 @@ def cmd_compare(args) -> int:
     scenario = _scenario(args)
     controllers = args.controllers.split(",") if args.controllers else None
     ensure_fmus()
-    folder = compare(scenario, controllers, args.out, progress=True)
+    folder = compare(scenario, controllers, args.out, progress=True, replace=args.force)
     summary = json.loads((folder / "summary.json").read_text())
     _print_metrics(summary["metrics"])
     print(f"\nreport: {folder / 'report.md'}")
@@ -99,7 +107,7 @@ def cmd_sweep(args) -> int:
     from .run import RUNS_DIR
     from .sweep import load_sweep, run_sweep
 
-    sweep = load_sweep(args.sweep)
+    sweep = load_sweep(args.sweep, base_overrides=[_ALLOW_LONG] if args.allow_long else [])
     out = args.out or RUNS_DIR.parent / "sweeps" / f"{sweep.name}.csv"
     report = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
                        progress=True)
@@ -135,6 +143,11 @@ def cmd_bench(args) -> int:
     return bench_main(["--quick"] if args.quick else [])
 
 
+def _allow_long(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--allow-long", action="store_true",
+                   help="run scenarios longer than their max_steps (default 1e8 steps), as max_steps = inf does")
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``fullcar``."""
     p = argparse.ArgumentParser(prog="fullcar", description="Full-vehicle suspension co-simulation.")
@@ -153,6 +166,9 @@ def parser() -> argparse.ArgumentParser:
         s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a scenario value, e.g. road.speed=25 or controller.q1=1")
         s.add_argument("--out", type=Path, help="output folder (default artifacts/runs/<scenario>-<time>/)")
+        s.add_argument("--force", action="store_true",
+                       help="replace the run an --out folder holds (its files, as its MANIFEST lists them)")
+        _allow_long(s)
         s.set_defaults(func=func)
     e = sub.add_parser("export-ssp", help="write a self-contained .ssp with the FMUs inside")
     e.add_argument("--system", choices=["active", "passive"], default="active")
@@ -165,6 +181,7 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--workers", type=int, default=2, help="worker processes of the local cluster (default 2)")
     w.add_argument("--out", type=Path, help="results CSV (default artifacts/sweeps/<name>.csv)")
     w.add_argument("--resume", action="store_true", help="continue an interrupted sweep, skipping finished points")
+    _allow_long(w)
     w.set_defaults(func=cmd_sweep)
     q = sub.add_parser("weights", help="LQR weights q1..q4 from allowed RMS values (Bryson, then iterated)")
     q.add_argument("--body-acc", type=float, help="allowed RMS body heave acceleration [m/s2]")
@@ -194,11 +211,17 @@ def main(argv: list[str] | None = None) -> int:
     if not args.debug:
         # FMU log lines are in the error messages already; keep the terminal readable
         logging.getLogger("harness.fmu").setLevel(logging.CRITICAL)
+    from .run import signal_name, stop_signal, stopping_on_signals
+
     try:
-        return args.func(args)
-    except KeyboardInterrupt:
-        print("fullcar: interrupted (the run folder is marked INCOMPLETE)", file=sys.stderr)
-        return 130
+        with stopping_on_signals():
+            return args.func(args)
+    except KeyboardInterrupt as exc:
+        signum = stop_signal(exc)
+        _say(f"fullcar: interrupted by {signal_name(signum)} (a run folder is marked INCOMPLETE "
+             f"with what was recorded; finished sweep rows are kept)")
+        _keep_exit_quiet()
+        return 128 + signum
     except Exception as exc:  # noqa: BLE001 - one clear line, not a traceback
         if args.debug:
             traceback.print_exc()
@@ -209,6 +232,29 @@ def main(argv: list[str] | None = None) -> int:
         if len(message) > 1 and not args.debug:
             print("  " + "\n  ".join(message[1:6]), file=sys.stderr)
         return 1
+
+
+def _say(line: str) -> None:
+    """A line on stderr, unless the terminal is gone (SIGHUP)."""
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass
+
+
+def _keep_exit_quiet() -> None:
+    """After a hang-up stdout may lead nowhere: flushing it at exit would fail and turn the
+    exit code into 120, so send what is left to /dev/null instead."""
+    import os
+
+    try:
+        sys.stdout.flush()
+    except (OSError, ValueError):
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
 
 
 if __name__ == "__main__":

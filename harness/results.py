@@ -15,10 +15,15 @@ Every file goes to a temporary name in the target folder first and is moved into
 with :func:`os.replace`, so a crash never leaves a half-written file under the final name.
 
 :class:`RunFolder` marks a run folder ``RUNNING`` while it runs, ``COMPLETE`` (with
-``summary.json``) when it finished, ``INCOMPLETE`` (with the error) when it failed.
+``summary.json``) when it finished, ``INCOMPLETE`` (with the error) when it failed. A folder
+holds one run: ``MANIFEST`` lists the files the run wrote, a folder that holds another run is
+refused unless asked to replace it (then that run's files, and only those, are removed),
+and an exclusive lock (:class:`ExclusiveLock`) keeps a second run out while one writes.
 """
 from __future__ import annotations
 
+import errno
+import fcntl
 import json
 import math
 import os
@@ -35,9 +40,12 @@ import numpy as np
 from harness.errors import HarnessError
 
 __all__ = [
+    "ExclusiveLock",
+    "LockHeldError",
     "ResultFiles",
     "ResultsFormatError",
     "RunFolder",
+    "RunFolderError",
     "atomic_write_text",
     "matlab_names",
     "read_results_csv",
@@ -52,6 +60,14 @@ _MAT_RESERVED = ("names", "fields")
 
 class ResultsFormatError(HarnessError, ValueError):
     """A result is not a 1-D structured array with a float 'time' field, or a results file is malformed."""
+
+
+class LockHeldError(HarnessError, RuntimeError):
+    """Another process holds the lock of a run folder or a sweep's results (its pid in the message)."""
+
+
+class RunFolderError(HarnessError, ValueError):
+    """A run folder cannot take this run: it holds another run, or files that are not a run's."""
 
 
 class ResultFiles(NamedTuple):
@@ -311,6 +327,91 @@ def series_of(result: np.ndarray, component: str | Iterable[str] = "plant") -> d
     return out
 
 
+# ----------------------------------------------------------------------------- locks
+
+
+class ExclusiveLock:
+    """An exclusive, non-blocking lock on a lock file (``fcntl.flock``) that names its holder.
+
+    :meth:`acquire` creates ``path`` if needed, locks it or raises :class:`LockHeldError`
+    naming ``what``, the file and the pid written in it by the holder; :meth:`release`
+    removes the file and unlocks. The lock belongs to the open file, so it ends with the
+    process however it ends (a killed run leaves no stale lock, only perhaps the file).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> path = Path(tempfile.mkdtemp()) / "results.csv.lock"
+    >>> with ExclusiveLock(path, "results.csv"):
+    ...     ExclusiveLock(path, "results.csv").acquire()
+    Traceback (most recent call last):
+    ...
+    harness.results.LockHeldError: results.csv is in use by another process (pid ...): ...
+    """
+
+    def __init__(self, path: str | os.PathLike, what: str) -> None:
+        self.path = Path(path)
+        self.what = what
+        self._fd: int | None = None
+
+    @property
+    def held(self) -> bool:
+        """Whether this object holds the lock."""
+        return self._fd is not None
+
+    def acquire(self) -> "ExclusiveLock":
+        """Take the lock or raise :class:`LockHeldError` at once (never waits)."""
+        if self._fd is not None:
+            return self
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                holder = _read_pid(fd)
+                os.close(fd)
+                if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                    raise
+                raise LockHeldError(
+                    f"{self.what} is in use by another process (pid {holder or 'unknown'}): {self.path} is "
+                    f"locked; wait for it to end, or use another output") from None
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except FileNotFoundError:
+                same = False
+            if not same:  # the previous holder removed the file between our open and flock
+                os.close(fd)
+                continue
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+            self._fd = fd
+            return self
+
+    def release(self) -> None:
+        """Remove the lock file and unlock (nothing if not held)."""
+        fd, self._fd = self._fd, None
+        if fd is None:
+            return
+        try:
+            self.path.unlink(missing_ok=True)  # while locked: a waiting process retries on the new file
+        finally:
+            os.close(fd)
+
+    def __enter__(self) -> "ExclusiveLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def _read_pid(fd: int) -> str:
+    try:
+        text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+    except OSError:
+        return ""
+    return text if text.isdigit() else ""
+
+
 # ------------------------------------------------------------------------ run folders
 
 
@@ -332,15 +433,28 @@ def _json_safe(value: Any) -> Any:
 
 
 class RunFolder:
-    """A run's output folder, marked ``RUNNING``, ``COMPLETE`` or ``INCOMPLETE``.
+    """A run's output folder, marked ``RUNNING``, ``COMPLETE`` or ``INCOMPLETE``, holding one run.
 
-    Creating one makes the folder, removes markers and ``summary.json`` of an earlier
-    run in it and writes ``RUNNING``. :meth:`complete` writes ``summary.json`` and then
-    replaces ``RUNNING`` by ``COMPLETE``; :meth:`fail` replaces it by ``INCOMPLETE``
-    holding the error text. A run killed outright keeps ``RUNNING``, so only a folder
-    with ``COMPLETE`` holds a finished run. As a context manager, an exception (or
-    Ctrl-C) inside the block calls :meth:`fail` with its traceback and is re-raised;
-    leaving the block without calling either marks the run incomplete too.
+    Creating one makes the folder and locks it (a second run into it raises
+    :class:`LockHeldError` naming the holder's pid, until this one is marked). A folder that is
+    not empty must hold an earlier run (a marker or ``MANIFEST``); it is refused with
+    :class:`RunFolderError` unless ``replace`` is true, which removes that run's files (those
+    its ``MANIFEST`` lists; for a run written before manifests, the markers, ``summary.json``,
+    ``report.md`` and the result and figure files the harness names), and nothing else. A
+    folder with other files and no run is always refused: its files are not ours to delete.
+    Then ``RUNNING`` is written.
+
+    ``MANIFEST`` lists, one name a line, the files this run wrote: those given to :meth:`add`
+    before they are written (so a run killed outright still says which files are its own) and,
+    when it is marked, every file that appeared since it started, less the names that were
+    never written. Files of other origin left in the folder are not the run's.
+
+    :meth:`complete` writes ``summary.json`` and then replaces ``RUNNING`` by ``COMPLETE``;
+    :meth:`fail` replaces it by ``INCOMPLETE`` holding the error text; both release the lock.
+    A run killed outright keeps ``RUNNING``, so only a folder with ``COMPLETE`` holds a
+    finished run. As a context manager, an exception (or Ctrl-C) inside the block calls
+    :meth:`fail` with its traceback and is re-raised; leaving the block without calling
+    either marks the run incomplete too.
 
     Examples
     --------
@@ -349,20 +463,90 @@ class RunFolder:
     ...     _ = run.complete({"steps": 1000})
     >>> run.status
     'complete'
+    >>> RunFolder(run.path)
+    Traceback (most recent call last):
+    ...
+    harness.results.RunFolderError: ... holds another run (complete, ...): replace it (fullcar --force) or choose another folder
     """
 
     RUNNING = "RUNNING"
     COMPLETE = "COMPLETE"
     INCOMPLETE = "INCOMPLETE"
     SUMMARY = "summary.json"
+    MANIFEST = "MANIFEST"
+    LOCK = ".lock"
+    _MARKERS = (COMPLETE, INCOMPLETE, RUNNING)
+    # what the harness writes into a run folder, for folders from before MANIFEST existed
+    _LEGACY = re.compile(r"(COMPLETE|INCOMPLETE|RUNNING|summary\.json|report\.md"
+                         r"|[A-Za-z0-9_-]+(\.partial)?\.(csv|mat)"
+                         r"|(fig\d\d_z\d|psd_[A-Za-z0-9]+|metrics_bars|tradeoff)\.png"
+                         r"|\..+\.tmp)")
 
-    def __init__(self, path: str | os.PathLike) -> None:
+    def __init__(self, path: str | os.PathLike, *, replace: bool = False) -> None:
         self.path = Path(path)
         self.path.mkdir(parents=True, exist_ok=True)
-        for name in (self.COMPLETE, self.INCOMPLETE, self.SUMMARY):
-            (self.path / name).unlink(missing_ok=True)
-        atomic_write_text(self.path / self.RUNNING, f"started pid {os.getpid()}\n")
         self._finished = False
+        self._files: list[str] = []
+        self._lock = ExclusiveLock(self.path / self.LOCK, f"run folder {self.path}").acquire()
+        try:
+            self._foreign = self._claim(replace)
+            self.add(self.path / self.RUNNING)
+            atomic_write_text(self.path / self.RUNNING, f"started pid {os.getpid()}\n")
+        except BaseException:
+            self._lock.release()
+            raise
+
+    def _entries(self) -> set[str]:
+        return {e.name for e in os.scandir(self.path) if e.name != self.LOCK}
+
+    def _claim(self, replace: bool) -> set[str]:
+        """Make the folder this run's (see the class docstring); return the names left that are not ours."""
+        entries = self._entries()
+        if not entries:
+            return set()
+        previous = self._previous_run(entries)
+        if previous is None:
+            shown = ", ".join(sorted(entries)[:5]) + (", ..." if len(entries) > 5 else "")
+            raise RunFolderError(f"{self.path} is not empty and holds no fullcar run ({shown}): "
+                                 f"choose a new or empty folder")
+        if not replace:
+            status = self.status_of(self.path)
+            raise RunFolderError(f"{self.path} holds another run ({status}, {len(previous)} files): "
+                                 f"replace it (fullcar --force) or choose another folder")
+        for name in sorted(previous):
+            target = self.path / name
+            if target.is_file() or target.is_symlink():
+                target.unlink()
+        return self._entries()
+
+    def _previous_run(self, entries: set[str]) -> set[str] | None:
+        """Names of the earlier run's files in the folder, None when it holds no run."""
+        own = set(self._MARKERS) & entries
+        if self.MANIFEST in entries:
+            listed = (self.path / self.MANIFEST).read_text(encoding="utf-8", errors="replace").splitlines()
+            names = {n for n in listed if n and n not in (".", "..") and "/" not in n and "\\" not in n}
+            names |= {self.MANIFEST}
+            staged = {e for e in entries if e.startswith(".") and e.endswith(".tmp")
+                      and any(e.startswith(f".{n}.") for n in names)}
+            return own | (names & entries) | staged
+        if not own:
+            return None
+        return {e for e in entries if self._LEGACY.fullmatch(e)}
+
+    def add(self, *paths: str | os.PathLike) -> None:
+        """Record files of this run (inside the folder) in ``MANIFEST``, before or after writing them."""
+        for p in paths:
+            name = Path(p).name
+            if Path(p).parent.resolve() != self.path.resolve():
+                raise RunFolderError(f"{p} is not a file of run folder {self.path}")
+            if name not in self._files and name != self.MANIFEST:
+                self._files.append(name)
+        atomic_write_text(self.path / self.MANIFEST, "".join(f"{n}\n" for n in self._files))
+
+    @property
+    def files(self) -> list[str]:
+        """Names of the files this run wrote, as ``MANIFEST`` lists them."""
+        return list(self._files)
 
     @property
     def status(self) -> str:
@@ -381,9 +565,17 @@ class RunFolder:
     def _finish(self, marker: str, text: str) -> Path:
         if self._finished:
             raise RuntimeError(f"run folder {self.path} is already marked {self.status}")
-        self._finished = True
+        entries = self._entries()
+        new = sorted(e for e in entries - self._foreign - {self.MANIFEST, self.RUNNING}
+                     if not (e.startswith(".") and e.endswith(".tmp")))
+        # names recorded before a write that never happened are dropped
+        self._files = [n for n in self._files if n != self.RUNNING and n in entries]
+        self.add(*(self.path / n for n in new), self.path / marker)
         final = atomic_write_text(self.path / marker, text)
         (self.path / self.RUNNING).unlink(missing_ok=True)
+        # only once marked: a failed write leaves the run to be marked by fail(), still locked
+        self._finished = True
+        self._lock.release()
         return final
 
     def complete(self, summary: Mapping[str, Any]) -> Path:
@@ -392,6 +584,7 @@ class RunFolder:
         Returns the path of ``summary.json``.
         """
         text = json.dumps(_json_safe(summary), indent=2, allow_nan=False) + "\n"
+        self.add(self.path / self.SUMMARY)
         summary_path = atomic_write_text(self.path / self.SUMMARY, text)
         self._finish(self.COMPLETE, "complete\n")
         return summary_path

@@ -4,29 +4,44 @@ This is the vehicle-aware layer over the FMI-only master: it builds the system f
 scenario and a controller (the shipped ``active`` system with the controller component's
 FMU swapped), records, computes the ride metrics and writes result files, figures and
 ``report.md`` into a run folder that is marked COMPLETE only when everything is written.
+
+Every input is checked before the run folder is created (parameter values, the system,
+events, recorded variables, what the report needs), so a bad value leaves no folder behind.
+SIGINT, SIGTERM and SIGHUP all stop a command the same way (:func:`stopping_on_signals`):
+the run folder is marked INCOMPLETE with the rows recorded so far, and the command exits
+with ``128 + signal``.
 """
 from __future__ import annotations
 
 import copy
 import datetime as _dt
 import logging
+import signal
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Iterator, Sequence
 
 import numpy as np
 
-from .errors import SystemStructureError
+from .errors import ScenarioError, SystemStructureError
 from .master import Master, RunSummary
 from .metrics import ride_metrics
 from .observers import ProgressObserver, Recorder
-from .results import RunFolder, series_of, write_results
-from .scenario import CONTROLLERS, Scenario, resolve_controller
+from .results import LockHeldError, RunFolder, RunFolderError, series_of, write_results
+from .scenario import CONTROLLERS, Scenario, resolve_controller, samples_after_settle
 from .ssp import FMU_DIR, shipped_system
 from .system import Connection, System
 
 _log = logging.getLogger("harness.run")
 RUNS_DIR = FMU_DIR.parent / "runs"
+
+REPORT_VARIABLES: tuple[str, ...] = (
+    tuple(f"plant.z{i}" for i in range(1, 8)) + ("plant.acc5",) + tuple(f"plant.Ft{i}" for i in range(1, 5)))
+"""What a compare's figures and report need recorded: the seven DOFs (Figures 4-10), the body
+heave acceleration (its PSD and the comfort axis) and the tire forces (the road-holding axis)."""
+_RECORDABLE = ("Real", "Integer", "Boolean")
 
 
 @dataclass(frozen=True)
@@ -90,6 +105,63 @@ def recorder_for(scenario: Scenario) -> Recorder:
     return Recorder(list(scenario.record), scenario.run_settings().interval)
 
 
+def prepare_run(scenario: Scenario, controller: str, recorder: Recorder | None = None,
+                progress: bool = False) -> Master:
+    """The master of one controller's run, with every input checked and nothing run or written.
+
+    Checks the parameter and event values as the FMUs would (``Scenario.check_parameters``),
+    the system and the events (the master), and that each recorded variable exists in the
+    run's FMUs and can be recorded.
+
+    Raises
+    ------
+    ScenarioError, SystemStructureError
+        Naming the scenario's source and what is wrong.
+    """
+    label = resolve_controller(controller)
+    scenario.check_parameters(label)
+    observers: list = [recorder or recorder_for(scenario)]
+    if progress:
+        observers.append(ProgressObserver(description=f"{scenario.name} [{label}]"))
+    try:
+        master = Master(system_for(scenario, label), scenario.run_settings(), events=scenario.events,
+                        observers=observers)
+    except SystemStructureError as exc:
+        raise SystemStructureError(f"{scenario.source}: {exc}") from None
+    except ScenarioError as exc:
+        raise ScenarioError(f"{scenario.source}: {exc}") from None
+    _check_recorded(master, scenario, label)
+    return master
+
+
+def _check_recorded(master: Master, scenario: Scenario, label: str) -> None:
+    for name in scenario.record:
+        component, _, variable = name.partition(".")
+        model = master.models.get(component)
+        var = model.variables.get(variable) if model is not None else None
+        if var is None:
+            raise ScenarioError(f"{scenario.source}: record {name!r}: the {label} run has no variable "
+                                f"{variable!r} in component {component!r}")
+        if var.type not in _RECORDABLE:
+            raise ScenarioError(f"{scenario.source}: record {name!r} is a {var.type} variable; only "
+                                f"{', '.join(_RECORDABLE)} variables are recorded")
+
+
+def check_report_inputs(scenario: Scenario) -> None:
+    """Refuse (ScenarioError) a scenario whose recording cannot make a compare's figures and report:
+    a variable of :data:`REPORT_VARIABLES` not recorded, or fewer than two samples after
+    ``settle_time`` (the acceleration PSD needs two)."""
+    missing = [name for name in REPORT_VARIABLES if name not in scenario.record]
+    if missing:
+        raise ScenarioError(f"{scenario.source}: record lacks {', '.join(missing)}, which the figures and "
+                            f"the report need (leave record out for the default, or add them)")
+    after = samples_after_settle(scenario)
+    if after < 2:
+        raise ScenarioError(f"{scenario.source}: settle_time = {scenario.settle_time!r} leaves {after} recorded "
+                            f"sample(s) at or after it (output_interval = {scenario.run_settings().interval!r}); "
+                            f"the acceleration PSD needs at least 2")
+
+
 def run_controller(scenario: Scenario, controller: str, progress: bool = False,
                    recorder: Recorder | None = None) -> RunOutcome:
     """Run ``scenario`` with one controller and compute its metrics.
@@ -98,19 +170,18 @@ def run_controller(scenario: Scenario, controller: str, progress: bool = False,
 
     Raises
     ------
+    ScenarioError, SystemStructureError
+        An input is invalid (see :func:`prepare_run`); nothing ran.
     HarnessError
         From the master (FMU errors name component, call and time).
     """
     label = resolve_controller(controller)
     recorder = recorder or recorder_for(scenario)
-    observers: list = [recorder]
-    if progress:
-        observers.append(ProgressObserver(description=f"{scenario.name} [{label}]"))
-    try:
-        master = Master(system_for(scenario, label), scenario.run_settings(), events=scenario.events,
-                        observers=observers)
-    except SystemStructureError as exc:
-        raise SystemStructureError(f"{scenario.source}: {exc}") from None
+    master = prepare_run(scenario, label, recorder, progress)
+    return _run(master, scenario, label, recorder)
+
+
+def _run(master: Master, scenario: Scenario, label: str, recorder: Recorder) -> RunOutcome:
     master.run()
     data = recorder.result()
     return RunOutcome(label, data, metrics_of(scenario, data), master.summary)
@@ -139,34 +210,65 @@ def default_folder(scenario: Scenario) -> Path:
     return folder
 
 
+def _new_default_folder(scenario: Scenario) -> RunFolder:
+    """A fresh :func:`default_folder`, claimed; another run that took the same name first makes
+    this one take the next."""
+    for _ in range(1000):
+        try:
+            return RunFolder(default_folder(scenario))
+        except (LockHeldError, RunFolderError):
+            continue
+    raise RunFolderError(f"no free run folder under {RUNS_DIR} for {scenario.name!r}")
+
+
 def compare(scenario: Scenario, controllers: Sequence[str] | None = None, folder: Path | None = None,
-            progress: bool = False) -> Path:
+            progress: bool = False, *, replace: bool = False) -> Path:
     """Run each controller on the scenario's road; write results, figures and report.md.
 
+    Every input is checked first (:func:`prepare_run` for each controller,
+    :func:`check_report_inputs`); then the run folder is claimed (``replace``: a folder that
+    holds an earlier run is emptied of that run's files, see :class:`~harness.results.RunFolder`).
+
     Returns the run folder. It holds ``COMPLETE`` only when every file was written; a
-    failure or Ctrl-C leaves ``INCOMPLETE`` with the error, and the partial recordings as
-    ``<label>.partial.csv``.
+    failure, Ctrl-C or a stop signal leaves ``INCOMPLETE`` with the error, and the partial
+    recordings as ``<label>.partial.csv``. ``MANIFEST`` lists the run's files.
+
+    Raises
+    ------
+    ScenarioError, SystemStructureError
+        An input is invalid; no folder was created or changed.
+    RunFolderError, LockHeldError
+        The folder holds another run (and ``replace`` is false), files that are not a
+        run's, or another process is writing into it.
     """
     from . import plots
+    from .plots import FIGURE_TITLES
     from .report import write_report
 
     labels = [resolve_controller(c) for c in (controllers or scenario.controllers)]
-    folder = Path(folder) if folder else default_folder(scenario)
-    outcomes: dict[str, RunOutcome] = {}
+    check_report_inputs(scenario)
     recorders = {label: recorder_for(scenario) for label in labels}
-    run_folder = RunFolder(folder)
+    masters = {label: prepare_run(scenario, label, recorders[label], progress) for label in labels}
+    outcomes: dict[str, RunOutcome] = {}
+    run_folder: RunFolder | None = None
     try:
+        run_folder = RunFolder(folder, replace=replace) if folder else _new_default_folder(scenario)
+        folder = run_folder.path
         for label in labels:
-            outcome = run_controller(scenario, label, progress, recorders[label])
+            outcome = _run(masters[label], scenario, label, recorders[label])
+            check_stop()
+            run_folder.add(folder / f"{label}.csv", folder / f"{label}.mat")
             write_results(outcome.data, folder, label)
             outcomes[label] = outcome  # only once its files exist: else _save_partial keeps it
         data = {k: o.data for k, o in outcomes.items()}
         metrics = {k: o.metrics for k, o in outcomes.items()}
+        run_folder.add(*(folder / f"{stem}.png" for stem in FIGURE_TITLES), folder / "report.md")
         figures = plots.plot_dofs(data, folder)
         figures.append(plots.plot_acceleration_psd(data, folder, settle_time=scenario.settle_time))
         if len(labels) > 1:
             figures.append(plots.plot_metrics_bars(metrics, folder))
         figures.append(plots.plot_tradeoff({k: plots.tradeoff_point(m) for k, m in metrics.items()}, folder))
+        run_folder.add(*figures)
         notes = [f"{k}: {o.summary.steps_taken} steps in {o.summary.wall_time:.2f} s wall time "
                  f"({(o.summary.end_time - scenario.start_time) / max(o.summary.wall_time, 1e-9):.1f}x real time)"
                  for k, o in outcomes.items()]
@@ -176,19 +278,33 @@ def compare(scenario: Scenario, controllers: Sequence[str] | None = None, folder
         run_folder.complete({"scenario": scenario.name, "controllers": labels,
                              "metrics": metrics, "runs": {k: o.summary.__dict__ for k, o in outcomes.items()}})
     except BaseException as exc:
-        _save_partial(folder, recorders, outcomes)
-        run_folder.fail(f"{type(exc).__name__}: {exc}")
+        note_stopping(exc)
+        if run_folder is not None:
+            with signals_deferred():  # a second signal must not cut the marking short
+                _save_partial(run_folder, recorders, outcomes)
+                run_folder.fail(describe_failure(exc))
         raise
     return folder
 
 
-def _save_partial(folder: Path, recorders: dict[str, Recorder], done: dict[str, RunOutcome]) -> None:
+def describe_failure(exc: BaseException) -> str:
+    """One line for an INCOMPLETE marker: the exception's type and message, and for an
+    interruption the signal that caused it."""
+    if isinstance(exc, KeyboardInterrupt):
+        detail = str(exc).strip()
+        return f"KeyboardInterrupt: stopped by {signal_name(stop_signal(exc))}" + (f" ({detail})" if detail else "")
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _save_partial(run_folder: RunFolder, recorders: dict[str, Recorder], done: dict[str, RunOutcome]) -> None:
+    folder = run_folder.path
     for label, recorder in recorders.items():
         if label in done:
             continue
         try:
             rows = recorder.result()
             if len(rows):
+                run_folder.add(folder / f"{label}.partial.csv", folder / f"{label}.partial.mat")
                 write_results(rows, folder, f"{label}.partial")
         except Exception as exc:  # noqa: BLE001 - saving what exists must not hide the real error
             _log.warning("could not save the partial recording of %s: %s", label, exc)
@@ -203,3 +319,142 @@ def scenario_text(scenario: Scenario) -> str:
             lines.append(f"[{section}]")
             lines += [f"{k} = {v!r}" for k, v in values.items()]
     return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------ stop signals
+
+STOP_SIGNALS: tuple[int, ...] = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
+                                      if hasattr(signal, name))
+"""Signals that stop a command through its cleanup, as Ctrl-C does."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """A command stopped by a signal (:data:`STOP_SIGNALS`) outside a run's step loop.
+
+    A KeyboardInterrupt, so whatever cleans up after Ctrl-C cleans up after it too.
+    ``signum`` is the signal's number; a shell reports ``128 + signum`` for it.
+    """
+
+    def __init__(self, signum: int, message: str | None = None) -> None:
+        super().__init__(message or f"interrupted by {signal_name(signum)}")
+        self.signum = int(signum)
+
+    def __reduce__(self):
+        return (type(self), (self.signum, str(self)))
+
+
+@dataclass
+class _StopState:
+    installed: bool = False
+    signum: int | None = None  # the first stop signal received
+    raised: bool = False       # the command is already unwinding for it
+    delegated: bool = False    # handed to a run loop's SIGINT flag, which raises between steps
+    deferred: int = 0          # depth of signals_deferred blocks
+    pending: bool = False      # a signal came inside such a block
+
+
+_stop = _StopState()
+
+
+def signal_name(signum: int) -> str:
+    """``SIGTERM`` etc. (``signal 42`` for a number without a name)."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+def stop_signal(exc: BaseException) -> int:
+    """The signal a KeyboardInterrupt came from: its ``signum`` (the master's and
+    :class:`Interrupted` carry one), else the first stop signal received, else SIGINT."""
+    signum = getattr(exc, "signum", None)
+    if isinstance(signum, int) and not isinstance(signum, bool) and signum > 0:
+        return signum
+    return _stop.signum or signal.SIGINT
+
+
+def _on_stop_signal(signum: int, frame) -> None:
+    if _stop.raised:
+        return  # already stopping: let the cleanup finish
+    if _stop.signum is None:
+        _stop.signum = signum
+    if _stop.deferred:
+        _stop.pending = True
+        return
+    current = signal.getsignal(signal.SIGINT)
+    if (signum != signal.SIGINT and callable(current) and current is not _on_stop_signal
+            and current is not signal.default_int_handler):
+        # a run loop has made SIGINT a flag it checks between steps (raising here could land
+        # inside an FMU's code): this signal stops it the same way
+        _stop.delegated = True
+        current(signal.SIGINT, frame)
+        return
+    _stop.raised = True
+    raise Interrupted(signum)
+
+
+@contextmanager
+def stopping_on_signals() -> Iterator[None]:
+    """Within the block, SIGINT, SIGTERM and SIGHUP stop the program as Ctrl-C does.
+
+    A stop signal raises :class:`Interrupted` (a KeyboardInterrupt carrying ``signum``) where
+    the program is, so run folders are marked and temporary files removed on the way out;
+    during a run's step loop the master stops between two steps instead. Inside
+    :func:`signals_deferred` blocks it waits for the block's end, and once the program is
+    stopping, further signals are ignored so that cleanup finishes. Outside the main thread
+    (where Python cannot handle signals) this does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread() or _stop.installed:
+        yield
+        return
+    previous = {}
+    for signum in STOP_SIGNALS:
+        try:
+            before = signal.signal(signum, _on_stop_signal)
+        except (ValueError, OSError):
+            continue
+        previous[signum] = signal.SIG_DFL if before is None else before
+    _stop.__init__(installed=True)
+    try:
+        yield
+    except KeyboardInterrupt as exc:
+        if _stop.signum is not None and getattr(exc, "signum", None) is None:
+            exc.signum = _stop.signum  # a run loop's plain KeyboardInterrupt: say which signal it was
+        raise
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        _stop.__init__()
+
+
+@contextmanager
+def signals_deferred() -> Iterator[None]:
+    """A stop signal inside the block takes effect when the block ends (for cleanup that must
+    finish: marking a run folder, writing a results row, closing a cluster). Nested blocks
+    wait for the outermost one. Without :func:`stopping_on_signals`, it does nothing."""
+    _stop.deferred += 1
+    try:
+        yield
+    finally:
+        _stop.deferred -= 1
+    if not _stop.deferred and _stop.pending:
+        _stop.pending = False
+        _stop.raised = True
+        raise Interrupted(_stop.signum or signal.SIGINT)
+
+
+def note_stopping(exc: BaseException) -> None:
+    """Tell the stop-signal handler that the program is unwinding for ``exc`` if it is an
+    interruption (e.g. raised by the master), so that a second signal lets cleanup finish."""
+    if isinstance(exc, KeyboardInterrupt) and _stop.installed:
+        _stop.raised = True
+        if _stop.signum is None:
+            _stop.signum = stop_signal(exc)
+
+
+def check_stop() -> None:
+    """Raise :class:`Interrupted` if a stop signal was handed to a run loop that ended
+    without raising it (the signal came after its last check)."""
+    if _stop.delegated and not _stop.raised and _stop.signum is not None:
+        _stop.raised = True
+        raise Interrupted(_stop.signum)

@@ -10,6 +10,7 @@ A scenario file (``harness/scenarios/<name>.toml``)::
     output_interval = 1e-3                # [s] recorder interval
     settle_time = 1.0                     # [s] metrics ignore the start-up transient
     record = ["plant.z1", ...]            # default: DEFAULT_RECORD
+    max_steps = 100_000_000               # longest run accepted, in steps (inf: no limit)
 
     [road]        # RoadInput parameters (speed also sets the controller's design speed)
     [vehicle]     # vehicle parameters: reach the plant AND the controller's design model
@@ -19,15 +20,25 @@ A scenario file (``harness/scenarios/<name>.toml``)::
     [controller.vehicle]   # deliberate mismatch: the design model's vehicle differs
     [[events]]    # time, component, variable, value
 
-Unknown keys anywhere are refused with the key and the file named.
+Unknown keys anywhere are refused with the key and the file named, and so is every value
+the run could not use, before anything runs: times that are not finite numbers (a
+400-digit integer, ``inf``, a boolean), a step that is not positive, too fine for the
+times it reaches or does not divide the run, a ``settle_time`` that leaves the metrics
+fewer than two samples, an empty or unknown ``record`` name, and a parameter or event
+value of the wrong type or one its FMU would refuse (checked with the FMU's own rules,
+``fullcar.cores``). A run longer than ``max_steps`` (default :data:`MAX_STEPS`, 1e8 steps:
+hours of wall time and, recorded every step, tens of gigabytes) is refused with its length
+in steps unless the scenario raises ``max_steps`` (``inf`` lifts it; ``fullcar --allow-long``).
 """
 from __future__ import annotations
 
 import math
+import re
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from fullcar.params import PARAMETER_NAMES, VehicleParams
 
@@ -55,8 +66,26 @@ DEFAULT_RECORD: tuple[str, ...] = (
 )
 
 _TOP_KEYS = {"description", "controllers", "stop_time", "step", "algorithm", "output_interval",
-             "settle_time", "record", "road", "vehicle", "plant", "controller", "events", "start_time"}
+             "settle_time", "record", "road", "vehicle", "plant", "controller", "events", "start_time",
+             "max_steps"}
 _EVENT_KEYS = {"time", "component", "variable", "value"}
+
+MAX_STEPS = 100_000_000
+"""Longest run (in base steps) accepted unless the scenario sets ``max_steps``. A step of the
+shipped system costs about 0.13 ms (passive) to 0.19 ms (LQG) on one core, so 1e8 steps are
+3.5 to 5 hours of wall time, and recorded at every step the default variables take 22 GB."""
+
+_TIME_RESOLUTION = 1e-6
+"""A step must be at least 1e6 float spacings at the largest time of the run, so that
+``t0 + k*h`` and the FMUs' sample clocks (tolerance 1e-6 of a period) stay exact enough."""
+
+_MIN_SETTLED_SAMPLES = 2  # a time step, a PSD and an RMS need at least two samples
+
+_INT32 = (-2**31, 2**31 - 1)
+
+# Controller label -> its FMU's core (fullcar.cores), which holds the FMU's own value checks.
+_CORES = {"passive": "PassiveCore", "lqg": "LqgCore", "lqr": "LqrCore", "output": "OutputFeedbackCore",
+          "skyhook": "SkyhookCore"}
 
 
 @dataclass(frozen=True)
@@ -81,6 +110,7 @@ class Scenario:
     events: tuple[Event, ...] = ()
     source: str = "<code>"
     text: str = ""
+    max_steps: float = MAX_STEPS
 
     def run_settings(self) -> RunSettings:
         """The master's settings for this scenario."""
@@ -109,30 +139,50 @@ class Scenario:
             controller.setdefault("speed", self.road["speed"])
         return {"road": road, "plant": plant, "controller": controller}
 
-    def with_overrides(self, assignments: list[str]) -> "Scenario":
-        """Apply ``--set key=value`` overrides (``road.speed=25``, ``controller.q1=1``, ``stop_time=5``)."""
-        data = _as_data(self)
-        for item in assignments:
-            key, sep, raw = item.partition("=")
-            if not sep or not key.strip():
-                raise ScenarioError(f"--set {item!r}: expected name=value")
-            target = data
-            parts = key.strip().split(".")
-            for part in parts[:-1]:
-                target = target.setdefault(part, {})
-                if not isinstance(target, dict):
-                    raise ScenarioError(f"--set {item!r}: {part} is not a section")
-            target[parts[-1]] = _parse_value(raw.strip())
-        note = "\n".join(f"# --set {item}" for item in assignments)
-        text = f"{self.text.rstrip()}\n\n# overrides applied on top of the file above:\n{note}\n"
-        return from_data(data, self.name, f"{self.source} with --set", text)
+    def with_overrides(self, assignments: Sequence[str], *, check_values: bool = True) -> "Scenario":
+        """Apply ``--set key=value`` overrides (``road.speed=25``, ``controller.q1=1``, ``stop_time=5``).
+
+        ``check_values=False`` leaves out the check of parameter values against the FMUs'
+        rules (see :func:`from_data`).
+        """
+        data = apply_overrides(_as_data(self), assignments)
+        source = self.source if self.source.endswith(" with --set") else f"{self.source} with --set"
+        return from_data(data, self.name, source, _text_with(self.text, assignments), check_values=check_values)
+
+    def check_parameters(self, controller: str) -> None:
+        """Refuse (ScenarioError) a parameter or event value the FMUs of a run with
+        ``controller`` would refuse; see :func:`check_parameter_values`."""
+        check_parameter_values(self, controller)
 
 
-def _parse_value(raw: str) -> Any:
+def apply_overrides(data: dict[str, Any], assignments: Sequence[str]) -> dict[str, Any]:
+    """``data`` (parsed scenario, changed in place and returned) with ``key=value`` items applied."""
+    for item in assignments:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ScenarioError(f"--set {item!r}: expected name=value")
+        target = data
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            target = target.setdefault(part, {})
+            if not isinstance(target, dict):
+                raise ScenarioError(f"--set {item!r}: {part} is not a section")
+        target[parts[-1]] = _parse_value(key.strip(), raw.strip())
+    return data
+
+
+def _text_with(text: str, assignments: Sequence[str]) -> str:
+    note = "\n".join(f"# --set {item}" for item in assignments)
+    return f"{text.rstrip()}\n\n# overrides applied on top of the file above:\n{note}\n"
+
+
+def _parse_value(key: str, raw: str) -> Any:
     try:
         return tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         return raw  # a bare word is a string: profile=bump
+    except ValueError as exc:  # an integer beyond Python's conversion limit (4300 digits)
+        raise ScenarioError(f"--set {key}: the value is not a usable number ({exc})") from None
 
 
 def _as_data(s: Scenario) -> dict[str, Any]:
@@ -146,16 +196,39 @@ def _as_data(s: Scenario) -> dict[str, Any]:
     }
     if s.output_interval is not None:
         data["output_interval"] = s.output_interval
+    if s.max_steps != MAX_STEPS:
+        data["max_steps"] = s.max_steps
     return data
+
+
+def _shown(value: Any) -> str:
+    """``repr`` of a value, short for integers too long to print (or to convert)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
+        digits = math.floor(value.bit_length() * math.log10(2)) + 1  # exact or one too many
+        if 10 ** (digits - 1) > abs(value):
+            digits -= 1
+        return f"an integer of {digits} digits"
+    return repr(value)
+
+
+def _real(value: Any, key: str, source: str) -> float:
+    """``value`` as a finite float, or ScenarioError naming ``key`` (booleans are not numbers)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{source}: {key} = {_shown(value)} is not a finite number")
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        raise ScenarioError(f"{source}: {key} = {_shown(value)} is not a finite number")
+    return x
 
 
 def _number(data: dict, key: str, source: str, default: Any = None) -> Any:
     value = data.get(key, default)
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(f"{source}: {key} = {value!r} is not a finite number")
-    return float(value)
+    return _real(value, key, source)
 
 
 def _section(data: dict, key: str, source: str) -> dict[str, Any]:
@@ -165,8 +238,115 @@ def _section(data: dict, key: str, source: str) -> dict[str, Any]:
     return dict(value)
 
 
-def from_data(data: dict[str, Any], name: str, source: str = "<data>", text: str = "") -> Scenario:
-    """Validate a parsed scenario and build it; unknown keys raise ScenarioError naming key and file."""
+def _max_steps(data: dict, source: str) -> float:
+    value = data.get("max_steps", MAX_STEPS)
+    if isinstance(value, float) and value == math.inf:
+        return math.inf
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ScenarioError(f"{source}: max_steps = {_shown(value)} must be a positive integer (or inf: no limit)")
+    return value
+
+
+def _positive_step(value: float, key: str, source: str) -> None:
+    if not value > 0.0:
+        raise ScenarioError(f"{source}: {key} = {value!r} must be > 0")
+    if value < sys.float_info.min:
+        raise ScenarioError(f"{source}: {key} = {value!r} is a subnormal float (below {sys.float_info.min!r}), "
+                            f"not a usable time step")
+
+
+def _whole(ratio: float) -> int | None:
+    """``ratio`` rounded when it is an integer within 1e-9 (the master's grid tolerance), else None."""
+    n = round(ratio)
+    return n if abs(n - ratio) <= 1e-9 * max(1.0, abs(ratio)) else None
+
+
+def _check_time_grid(start: float, stop: float, step: float, interval: float | None, settle: float,
+                     max_steps: float, source: str) -> None:
+    """Refuse a time grid the master could not run exactly (or at all), naming the key."""
+    _positive_step(step, "step", source)
+    if not stop > start:
+        raise ScenarioError(f"{source}: stop_time = {stop!r} must be greater than start_time = {start!r}")
+    length = stop - start
+    if not math.isfinite(length):
+        raise ScenarioError(f"{source}: stop_time - start_time = {stop!r} - {start!r} overflows a float")
+    steps = length / step
+    if not math.isfinite(steps):
+        raise ScenarioError(f"{source}: step = {step!r} is too small for stop_time - start_time = {length!r} "
+                            f"(the number of steps overflows)")
+    n = _whole(steps)
+    if n is None:
+        raise ScenarioError(f"{source}: stop_time - start_time = {length!r} is not an integer multiple of "
+                            f"step = {step!r} ({steps:.6g} steps)")
+    if n > max_steps:
+        raise ScenarioError(
+            f"{source}: stop_time - start_time = {length!r} with step = {step!r} is {n:,} steps "
+            f"({n:.3g}), more than max_steps = {max_steps:,}: set max_steps to a larger number "
+            f"(or inf) in the scenario, or pass --allow-long, if you mean to run that long")
+    spacing = math.ulp(max(abs(start), abs(stop)))
+    if step * _TIME_RESOLUTION < spacing:
+        raise ScenarioError(
+            f"{source}: step = {step!r} is too small for times up to {max(abs(start), abs(stop))!r}: floats "
+            f"there are {spacing!r} apart, and a step must be at least {1 / _TIME_RESOLUTION:g} times that "
+            f"({spacing / _TIME_RESOLUTION:.3g} s) for t = start_time + k * step to stay exact")
+    every = 1
+    if interval is not None:
+        _positive_step(interval, "output_interval", source)
+        ratio = interval / step
+        m = _whole(ratio)
+        if m is None or m < 1:
+            raise ScenarioError(f"{source}: output_interval = {interval!r} is not an integer multiple (>= 1) "
+                                f"of step = {step!r}")
+        every = m
+    if settle < 0.0:
+        raise ScenarioError(f"{source}: settle_time = {settle!r} must be >= 0")
+    rows = n // every + 1
+    shown = step if interval is None else interval
+    first = _first_sample_at(settle - 0.5 * shown, shown)  # the metrics' half-sample slack
+    if rows - first < _MIN_SETTLED_SAMPLES:
+        raise ScenarioError(
+            f"{source}: settle_time = {settle!r} leaves {max(rows - first, 0)} recorded sample(s) before "
+            f"stop_time = {stop!r} at output_interval = {shown!r}; the metrics need at least "
+            f"{_MIN_SETTLED_SAMPLES} (lower settle_time or output_interval)")
+
+
+def _first_sample_at(offset: float, interval: float) -> int:
+    """Smallest i >= 0 with ``i * interval >= offset``, exactly as float arithmetic gives it."""
+    i = max(0, math.floor(offset / interval) - 1)
+    while i * interval < offset:
+        i += 1
+    return i
+
+
+def samples_after_settle(scenario: "Scenario") -> int:
+    """Recorded samples at ``time >= start_time + settle_time`` exactly (the figures' selection)."""
+    settings = scenario.run_settings()
+    interval = settings.interval
+    rows = settings.n_steps // round(interval / settings.step) + 1
+    threshold = scenario.start_time + scenario.settle_time
+    i = max(0, math.floor(scenario.settle_time / interval) - 1)
+    while i < rows and scenario.start_time + i * interval < threshold:
+        i += 1
+    return rows - i
+
+
+def _check_event_time(time: float, where: str, start: float, step: float) -> None:
+    """On the step grid; whether it lies inside the run is the master's check (an override
+    of stop_time may leave a file's event outside the run, refused before a run starts)."""
+    if _whole((time - start) / step) is None:
+        raise ScenarioError(f"{where}: time = {time!r} is not on the step grid "
+                            f"(start_time + k * step, step = {step!r})")
+
+
+def from_data(data: dict[str, Any], name: str, source: str = "<data>", text: str = "", *,
+              check_values: bool = True) -> Scenario:
+    """Validate a parsed scenario and build it; an invalid one raises ScenarioError naming key and file.
+
+    With ``check_values`` (the default) the parameter and event values are also checked as
+    the FMUs of each of the scenario's controllers would check them
+    (:func:`check_parameter_values`); a sweep leaves that to each point's run, where a
+    refused value makes a failed row.
+    """
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise ScenarioError(f"{source}: unknown key(s) {', '.join(unknown)} "
@@ -181,53 +361,174 @@ def from_data(data: dict[str, Any], name: str, source: str = "<data>", text: str
         bad = sorted(set(values) - set(PARAMETER_NAMES))
         if bad:
             raise ScenarioError(f"{source}: [{key}] unknown vehicle parameter(s) {', '.join(bad)}")
+        for param, value in values.items():
+            _real(value, f"[{key}] {param}", source)
+    for param, value in _section(data, "plant", source).items():
+        if param in PARAMETER_NAMES:
+            _real(value, f"[plant] {param}", source)
     controllers = data.get("controllers", ["passive", "lqg"])
     if not _list_of(controllers, str) or not controllers:
         raise ScenarioError(f"{source}: controllers must be a non-empty list of names, got {controllers!r}")
     controllers = tuple(resolve_controller(c, source) for c in controllers)
+    start_time = _number(data, "start_time", source, 0.0)
+    stop_time = _number(data, "stop_time", source)
+    step = _number(data, "step", source, 1e-3)
+    output_interval = _number(data, "output_interval", source)
+    settle_time = _number(data, "settle_time", source, 0.0)
+    max_steps = _max_steps(data, source)
+    algorithm = data.get("algorithm", "gauss-seidel")
+    if not isinstance(algorithm, str):
+        raise ScenarioError(f"{source}: algorithm = {_shown(algorithm)} must be 'gauss-seidel' or 'jacobi'")
+    _check_time_grid(start_time, stop_time, step, output_interval, settle_time, max_steps, source)
     events = []
     if not isinstance(data.get("events", []), list):
         raise ScenarioError(f"{source}: events must be a list of tables ([[events]])")
     for i, ev in enumerate(data.get("events", [])):
+        where = f"{source}: events[{i}]"
         if not isinstance(ev, dict) or set(ev) != _EVENT_KEYS:
-            raise ScenarioError(f"{source}: events[{i}] needs exactly the keys {sorted(_EVENT_KEYS)}")
-        events.append(Event(time=_number(ev, "time", f"{source}: events[{i}]"), component=str(ev["component"]),
-                            variable=str(ev["variable"]), value=ev["value"]))
+            raise ScenarioError(f"{where} needs exactly the keys {sorted(_EVENT_KEYS)}")
+        time = _real(ev["time"], "time", where)
+        _check_event_time(time, where, start_time, step)
+        events.append(Event(time=time, component=str(ev["component"]), variable=str(ev["variable"]),
+                            value=ev["value"]))
     record = data.get("record", list(DEFAULT_RECORD))
     if not _list_of(record, str) or not all("." in r for r in record):
         raise ScenarioError(f"{source}: record must be a list of 'component.variable' names")
+    if not record:
+        raise ScenarioError(f"{source}: record = [] records nothing; list the variables to record "
+                            f"(or leave record out for the default)")
+    repeated = sorted({r for r in record if record.count(r) > 1})
+    if repeated:
+        raise ScenarioError(f"{source}: record lists {', '.join(repeated)} more than once")
     _check_component_keys({k: _section(data, k, source) for k in ("road", "plant")}, controller, events, source)
+    _check_record_names(record, source)
     scenario = Scenario(
         name=name, description=str(data.get("description", "")), controllers=controllers,
-        start_time=_number(data, "start_time", source, 0.0), stop_time=_number(data, "stop_time", source),
-        step=_number(data, "step", source, 1e-3), algorithm=str(data.get("algorithm", "gauss-seidel")),
-        output_interval=_number(data, "output_interval", source), settle_time=_number(data, "settle_time", source, 0.0),
+        start_time=start_time, stop_time=stop_time, step=step, algorithm=algorithm,
+        output_interval=output_interval, settle_time=settle_time,
         record=tuple(record), road=_section(data, "road", source), vehicle=vehicle,
         plant=_section(data, "plant", source), controller=controller, design_vehicle=design_vehicle,
-        events=tuple(events), source=source, text=text)
+        events=tuple(events), source=source, text=text, max_steps=max_steps)
     try:
         scenario.run_settings()
         scenario.component_parameters()
-    except (ScenarioError, ValueError) as exc:
+    except (ScenarioError, ValueError, ArithmeticError) as exc:
         raise ScenarioError(f"{source}: {exc}") from None
-    if not 0.0 <= scenario.settle_time < scenario.stop_time - scenario.start_time:
-        raise ScenarioError(f"{source}: settle_time = {scenario.settle_time} must be in [0, run length)")
+    if check_values:
+        for label in controllers:
+            check_parameter_values(scenario, label)
     return scenario
 
 
-def _known_variables() -> dict[str, set[str]]:
-    """Settable variables (parameters and inputs) of each component role, from fullcar.interface;
-    the controller role takes any variable of any registered controller."""
+def _fmi_value(var: Any, value: Any) -> Any:
+    """``value`` as the FMU variable ``var`` (fullcar.interface.Var) takes it; ValueError (its
+    message starting with the value) if it does not fit."""
+    shown = _shown(value)
+    if var.type == "Real":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{shown} is not a number")
+        try:
+            x = float(value)
+        except OverflowError:
+            raise ValueError(f"{shown} is too large for a Real (float)") from None
+        if not math.isfinite(x):
+            raise ValueError(f"{x!r} is not finite")
+        if var.min is not None and x < var.min:
+            raise ValueError(f"{x!r} is below its minimum {var.min!r}")
+        if var.max is not None and x > var.max:
+            raise ValueError(f"{x!r} is above its maximum {var.max!r}")
+        return x
+    if var.type == "Integer":
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{shown} is not an integer")
+        if not _INT32[0] <= value <= _INT32[1]:
+            raise ValueError(f"{shown} is outside the range of an FMI Integer (32 bits: "
+                             f"{_INT32[0]} .. {_INT32[1]})")
+        return value
+    if var.type == "Boolean":
+        if not isinstance(value, bool):
+            raise ValueError(f"{shown} is not a boolean (true or false)")
+        return value
+    if not isinstance(value, str):
+        raise ValueError(f"{shown} is not a string (a name in quotes)")
+    return value
+
+
+def _core(role: str, controller: str) -> Any:
+    from fullcar import cores
+
+    if role == "controller":
+        return getattr(cores, _CORES[resolve_controller(controller)])()
+    return cores.RoadCore() if role == "road" else cores.PlantCore()
+
+
+def check_parameter_values(scenario: Scenario, controller: str) -> None:
+    """Refuse, naming ``component.parameter`` and the reason, a parameter or event value that a
+    run with ``controller`` could not use: of the wrong type, out of range (a 32-bit FMI Integer,
+    a declared minimum), or refused by the FMU's own check of its parameters as a whole
+    (``fullcar.cores``, the code the FMU runs), so it fails here and not after the run started.
+
+    Names a component's FMU does not have are left to the master, which names them too.
+    """
+    try:
+        params = scenario.component_parameters()
+    except (ValueError, ArithmeticError) as exc:
+        raise ScenarioError(f"{scenario.source}: {exc}") from None
+    for role, values in params.items():
+        core = _core(role, controller)
+        variables = {v.name: v for v in core.variables}
+        for name, value in values.items():
+            var = variables.get(name)
+            if var is None or var.causality != "parameter":
+                continue
+            try:
+                core.values[name] = _fmi_value(var, value)
+            except ValueError as exc:
+                raise ScenarioError(f"{scenario.source}: component {role!r}, parameter {name!r}: "
+                                    f"{name} = {exc}") from None
+        try:
+            core.check()  # the parameters as a whole, as the FMU checks them when they are set
+        except Exception as exc:  # noqa: BLE001 - any refusal of the FMU's check is the user's value
+            which = f" ({controller})" if role == "controller" else ""
+            raise ScenarioError(f"{scenario.source}: component {role!r}{which} refuses its parameters: "
+                                f"{exc}") from None
+        for i, event in enumerate(scenario.events):
+            var = variables.get(event.variable) if event.component == role else None
+            if var is None or var.causality not in ("parameter", "input"):
+                continue
+            try:
+                _fmi_value(var, event.value)
+            except ValueError as exc:
+                raise ScenarioError(f"{scenario.source}: events[{i}] value: {role}.{event.variable} = "
+                                    f"{exc}") from None
+
+
+def _known_variables(causalities: tuple[str, ...] = ("parameter", "input")) -> dict[str, set[str]]:
+    """Variables of the given causalities (default: the settable ones) of each component role,
+    from fullcar.interface; the controller role takes any variable of any registered controller."""
     from fullcar import interface
 
-    def settable(table):
-        return {v.name for v in table if v.causality in ("parameter", "input")}
+    def named(table):
+        return {v.name for v in table if v.causality in causalities}
 
-    controllers = set().union(*(settable(f()) for f in (
+    controllers = set().union(*(named(f()) for f in (
         interface.controller_vars, interface.lqr_controller_vars,
         interface.output_feedback_controller_vars, interface.skyhook_controller_vars)))
-    return {"road": settable(interface.road_vars()), "plant": settable(interface.plant_vars()),
+    return {"road": named(interface.road_vars()), "plant": named(interface.plant_vars()),
             "controller": controllers}
+
+
+def _check_record_names(record: Sequence[str], source: str) -> None:
+    known = _known_variables(("parameter", "input", "output"))
+    for name in record:
+        component, _, variable = name.partition(".")
+        if component not in known:
+            raise ScenarioError(f"{source}: record {name!r}: component {component!r} is not one of "
+                                f"{', '.join(known)}")
+        if variable not in known[component]:
+            raise ScenarioError(f"{source}: record {name!r}: {component} has no variable {variable!r}")
 
 
 def _check_component_keys(data: dict, controller: dict, events: list[Event], source: str) -> None:
@@ -257,8 +558,13 @@ def resolve_controller(label: str, source: str = "<cli>") -> str:
     return label
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Read a shipped scenario by name (``paper``) or a scenario file by path."""
+def load_scenario(name_or_path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """Read a shipped scenario by name (``paper``) or a scenario file by path.
+
+    ``overrides`` (``key=value`` items, as ``--set`` takes them) are applied to the file's
+    values before they are validated, so an override can make a file valid (e.g. a shorter
+    ``stop_time``, or ``max_steps=inf``).
+    """
     path = Path(name_or_path)
     if not path.suffix:
         path = SCENARIO_DIR / f"{name_or_path}.toml"
@@ -266,11 +572,22 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         known = ", ".join(list_scenarios())
         raise ScenarioError(f"no scenario {str(name_or_path)!r} (no file {path}); shipped: {known}")
     text = path.read_text()
+    data = parse_toml(text, path)
+    if not overrides:
+        return from_data(data, path.stem, str(path), text)
+    return from_data(apply_overrides(data, overrides), path.stem, f"{path} with --set", _text_with(text, overrides))
+
+
+def parse_toml(text: str, path: str | Path) -> dict[str, Any]:
+    """``tomllib.loads(text)``; a syntax error or an unreadable number is a ScenarioError naming ``path``."""
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
-    return from_data(data, path.stem, str(path), text)
+    except ValueError as exc:  # an integer beyond Python's conversion limit (4300 digits)
+        match = re.search(r"^\s*([^=\n]+?)\s*=\s*[+-]?\d[\d_]{4000,}", text, re.MULTILINE)
+        key = f" in {match.group(1).strip()}" if match else ""
+        raise ScenarioError(f"{path}: a number{key} is too long to read: {exc}") from None
 
 
 def list_scenarios() -> list[str]:
@@ -278,5 +595,6 @@ def list_scenarios() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 
-__all__ = ["CONTROLLERS", "DEFAULT_RECORD", "Scenario", "from_data", "list_scenarios", "load_scenario",
-           "resolve_controller"]
+__all__ = ["CONTROLLERS", "DEFAULT_RECORD", "MAX_STEPS", "Scenario", "apply_overrides", "check_parameter_values",
+           "from_data", "list_scenarios", "load_scenario", "parse_toml", "resolve_controller",
+           "samples_after_settle"]

@@ -19,19 +19,30 @@ A sweep file (``harness/sweeps/<name>.toml``)::
     "controller.q4" = [1e-7, 1e-5]
 
 Each point runs in a Dask worker process (the FMUs are instantiated there) and returns
-one row of metrics. Rows land in one CSV as they finish (flushed and fsynced), so an
-interrupted sweep keeps what finished and ``--resume`` skips it; a failed point is a row
-with ``status = failed`` and its error, and does not stop the sweep.
+one row of metrics. Rows land in one CSV as they finish (each row one write of one line,
+fsynced), so an interrupted sweep keeps what finished and ``--resume`` skips it; a failed
+point is a row with ``status = failed`` and its error, and does not stop the sweep. Points
+are checked when the sweep is read (keys, types, time grid); a parameter value an FMU would
+refuse fails that point's row, naming the value.
+
+A row counts as finished only when it is whole: every field of the header, a task id, a
+known controller and status, and for ``ok`` rows a wall time and numbers in the metric
+columns. A torn last line (a sweep killed while writing it) is cut off before ``--resume``
+decides what to run, so its point runs again; malformed rows elsewhere are kept as they are
+and their points run again. One process at a time writes a results CSV: it holds an
+exclusive lock on ``<csv>.lock`` (another sweep on the same CSV is refused, naming the
+holder's pid).
 """
 from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import itertools
 import json
 import math
 import os
-import tomllib
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -39,13 +50,16 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import ScenarioError
-from .metrics import METRIC_DESCRIPTIONS
-from .scenario import Scenario, load_scenario, resolve_controller
+from .metrics import METRIC_DESCRIPTIONS, METRIC_INPUTS
+from .results import ExclusiveLock
+from .scenario import CONTROLLERS, Scenario, load_scenario, parse_toml, resolve_controller
 
 SWEEP_DIR = Path(__file__).resolve().parent / "sweeps"
 _TOP_KEYS = {"base", "controllers", "set", "grid", "random", "description"}
 _FIXED_COLUMNS = ("task", "controller", "status", "error", "wall_time")
 METRIC_COLUMNS = tuple(METRIC_DESCRIPTIONS) + ("saturated_samples",)
+_TASK_ID = re.compile(r"[0-9a-f]{12}")
+_STATUSES = ("ok", "failed")
 
 
 @dataclass(frozen=True)
@@ -90,22 +104,24 @@ class Sweep:
         return list(_FIXED_COLUMNS) + list(self.parameters) + list(METRIC_COLUMNS)
 
 
-def load_sweep(name_or_path: str | Path) -> Sweep:
-    """Read a sweep file (by shipped name or path); invalid content raises ScenarioError."""
+def load_sweep(name_or_path: str | Path, base_overrides: list[str] | tuple[str, ...] = ()) -> Sweep:
+    """Read a sweep file (by shipped name or path); invalid content raises ScenarioError.
+
+    ``base_overrides`` (``key=value``) are applied to the base scenario before the file's
+    ``set`` (``max_steps=inf`` lets every point run longer than the default bound).
+    """
     path = Path(name_or_path)
     if not path.suffix:
         path = SWEEP_DIR / f"{name_or_path}.toml"
     if not path.is_file():
         raise ScenarioError(f"no sweep {str(name_or_path)!r} (no file {path})")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
-    return sweep_from_data(data, path.stem, str(path), base_dir=path.parent)
+    data = parse_toml(path.read_text(), path)
+    return sweep_from_data(data, path.stem, str(path), base_dir=path.parent, base_overrides=base_overrides)
 
 
-def sweep_from_data(data: dict, name: str, source: str = "<data>", base_dir: Path | None = None) -> Sweep:
-    """Build a sweep from parsed TOML (see the module docstring)."""
+def sweep_from_data(data: dict, name: str, source: str = "<data>", base_dir: Path | None = None,
+                    base_overrides: list[str] | tuple[str, ...] = ()) -> Sweep:
+    """Build a sweep from parsed TOML (see the module docstring); every point is validated."""
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise ScenarioError(f"{source}: unknown key(s) {', '.join(unknown)} (allowed: {', '.join(sorted(_TOP_KEYS))})")
@@ -113,9 +129,14 @@ def sweep_from_data(data: dict, name: str, source: str = "<data>", base_dir: Pat
         raise ScenarioError(f"{source}: base (the scenario to vary) is required")
     base_name = str(data["base"])
     candidate = (base_dir / base_name) if base_dir and base_name.endswith(".toml") else None
-    base = load_scenario(candidate if candidate and candidate.is_file() else base_name)
-    if data.get("set"):
-        base = base.with_overrides(list(data["set"]))
+    overrides = data.get("set", [])
+    if not _list_of_str(overrides):
+        raise ScenarioError(f"{source}: set must be a list of 'key=value' strings, got {overrides!r}")
+    base = load_scenario(candidate if candidate and candidate.is_file() else base_name,
+                         [*base_overrides, *overrides])
+    if not set(METRIC_INPUTS) & {r.partition(".")[2] for r in base.record}:
+        raise ScenarioError(f"{source}: the base scenario's record gives no metric (a row would hold none); "
+                            f"record plant outputs such as plant.z5 or leave record out")
     controllers = [resolve_controller(c, source) for c in data.get("controllers", ["lqg"])]
     axes = _grid(data.get("grid", {}), source)
     samples = _random(data.get("random"), source)
@@ -133,12 +154,16 @@ def sweep_from_data(data: dict, name: str, source: str = "<data>", base_dir: Pat
         for combo in combos:
             point = Point(controller, tuple(sorted(combo.items())))
             try:
-                base.with_overrides(point.assignments())
+                base.with_overrides(point.assignments(), check_values=False)  # a refused value: a failed row
             except ScenarioError as exc:
                 raise ScenarioError(f"{source}: point {dict(combo)}: {exc}") from None
             points.append(point)
     return Sweep(name=name, base=base, points=tuple(points), parameters=tuple(keys),
                  description=str(data.get("description", "")), source=source)
+
+
+def _list_of_str(value: Any) -> bool:
+    return isinstance(value, list) and all(isinstance(v, str) for v in value)
 
 
 def _grid(grid: Any, source: str) -> list[tuple[str, list]]:
@@ -205,15 +230,78 @@ def run_point(base: Scenario, point: Point) -> dict[str, Any]:
 
 
 def finished_tasks(csv_path: Path) -> set[str]:
-    """Task ids already in a results CSV (a torn last line is ignored)."""
+    """Task ids of the whole rows of a results CSV (see :func:`read_finished`)."""
+    return read_finished(csv_path).done
+
+
+@dataclass(frozen=True)
+class Finished:
+    """What a results CSV holds: finished task ids, and the lines that are not whole rows."""
+
+    done: set[str]
+    malformed: tuple[int, ...] = ()  # line numbers (1 = the header)
+    torn: bool = False  # the last line has no end (it is not counted, and is cut before a resume)
+
+
+def read_finished(csv_path: Path, columns: list[str] | None = None) -> Finished:
+    """The task ids of the whole rows of ``csv_path`` (none if it does not exist).
+
+    A row is whole when it ends in a line break, has a field for every column of the header
+    (``columns`` if given, else the file's own), a 12-digit task id, a known controller, status
+    ``ok`` or ``failed``, values for the sweep's parameters, and, when ``ok``, a number for
+    ``wall_time`` and a number or nothing in every metric column.
+    """
     if not csv_path.is_file():
-        return set()
-    done = set()
-    with open(csv_path, newline="") as f:
-        for row in csv.DictReader(f):
-            if row.get("status") in ("ok", "failed") and row.get("task"):
-                done.add(row["task"])
-    return done
+        return Finished(set())
+    data = csv_path.read_bytes()
+    torn = bool(data) and not data.endswith(b"\n")
+    # every row is one line: the writer turns line breaks inside a cell into " | "
+    lines = [line.decode("utf-8", errors="replace") + "\n" for line in data.split(b"\n")[:-1]]
+    if not lines:
+        return Finished(set(), torn=torn)
+    header = next(csv.reader([lines[0]]))
+    if columns is not None and header != columns:
+        raise ScenarioError(f"{csv_path}: exists with other columns; use another --out or delete it")
+    done: set[str] = set()
+    malformed = []
+    for number, line in enumerate(lines[1:], start=2):
+        row = _whole_row(line, header)
+        if row is None:
+            malformed.append(number)
+        else:
+            done.add(row["task"])
+    return Finished(done, tuple(malformed), torn)
+
+
+def _whole_row(line: str, header: list[str]) -> dict[str, str] | None:
+    try:
+        fields = next(csv.reader([line], strict=True))
+    except (csv.Error, StopIteration):
+        return None
+    if len(fields) != len(header):
+        return None
+    row = dict(zip(header, fields))
+    if not _TASK_ID.fullmatch(row.get("task", "")) or row.get("controller") not in CONTROLLERS:
+        return None
+    if row.get("status") not in _STATUSES:
+        return None
+    parameters = [c for c in header if c not in _FIXED_COLUMNS and c not in METRIC_COLUMNS]
+    if any(row[c] == "" for c in parameters):
+        return None
+    if row["status"] == "ok":
+        if not _is_number(row.get("wall_time", "")):
+            return None
+        if any(row[c] != "" and not _is_number(row[c]) for c in METRIC_COLUMNS if c in row):
+            return None
+    return row
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 @dataclass
@@ -226,50 +314,70 @@ class SweepReport:
     ok: int = 0
     failed: int = 0
     rows: list[dict[str, Any]] = field(default_factory=list)
+    malformed: tuple[int, ...] = ()
+    torn: bool = False
 
     def __str__(self) -> str:
-        return (f"{self.ok} ok, {self.failed} failed, {self.skipped} skipped (already done) "
+        text = (f"{self.ok} ok, {self.failed} failed, {self.skipped} skipped (already done) "
                 f"of {self.total} points -> {self.csv}")
+        if self.torn:
+            text += "\n  a torn last line (a row cut off when the sweep was stopped) was removed; its point ran again"
+        if self.malformed:
+            lines = ", ".join(map(str, self.malformed[:10])) + (", ..." if len(self.malformed) > 10 else "")
+            text += f"\n  line(s) {lines} are not whole rows: kept as they are, their points ran again"
+        return text
 
 
 class _CsvSink:
-    """Appends rows to the results CSV, one durable line per finished point."""
+    """Appends rows to the results CSV: each row one line, written with one call and fsynced."""
 
     def __init__(self, path: Path, columns: list[str]):
         self.path, self.columns = path, columns
         new = not path.is_file() or path.stat().st_size == 0
-        if not new:
-            with open(path, newline="") as f:
-                header = next(csv.reader(f), None)
-            if header != columns:
-                raise ScenarioError(f"{path}: exists with other columns; use another --out or delete it")
-            _trim_torn_line(path)
-        self.file = open(path, "a", newline="")
-        self.writer = csv.DictWriter(self.file, fieldnames=columns, extrasaction="ignore", restval="")
+        self.fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC, 0o644)
         if new:
-            self.writer.writeheader()
-            self._sync()
+            self._append(self._line(dict(zip(columns, columns))))
+
+    def _line(self, row: dict[str, Any]) -> bytes:
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=self.columns, extrasaction="ignore", restval="")
+        writer.writerow({k: _cell(v) for k, v in row.items()})
+        return buffer.getvalue().encode("utf-8")
 
     def write(self, row: dict[str, Any]) -> None:
-        self.writer.writerow({k: _cell(v) for k, v in row.items()})
-        self._sync()
+        self._append(self._line(row))
 
-    def _sync(self) -> None:
-        self.file.flush()
-        os.fsync(self.file.fileno())
+    def _append(self, line: bytes) -> None:
+        from .run import signals_deferred
+
+        with signals_deferred():  # a stop signal waits until the row is whole on disk
+            view = memoryview(line)
+            while view:
+                view = view[os.write(self.fd, view):]
+            os.fsync(self.fd)
 
     def close(self) -> None:
-        self.file.close()
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
 
 
 def _cell(v: Any) -> Any:
-    return repr(v) if isinstance(v, float) else v
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return " | ".join(part for part in v.splitlines() if part) if ("\n" in v or "\r" in v) else v
+    return v
 
 
 def _trim_torn_line(path: Path) -> None:
-    data = path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        path.write_bytes(data[: data.rfind(b"\n") + 1])
+    """Cut a last line that has no end (a row torn when the sweep was stopped)."""
+    with open(path, "rb+") as f:
+        data = f.read()
+        if data and not data.endswith(b"\n"):
+            f.truncate(data.rfind(b"\n") + 1)
+            f.flush()
+            os.fsync(f.fileno())
 
 
 def run_sweep(sweep: Sweep, out_csv: Path, *, scheduler: str | None = None, workers: int = 2,
@@ -283,23 +391,35 @@ def run_sweep(sweep: Sweep, out_csv: Path, *, scheduler: str | None = None, work
         Address of an existing Dask scheduler (``tcp://host:port``); default a
         ``LocalCluster`` of ``workers`` single-threaded worker processes.
     resume : bool
-        Skip points already in ``out_csv``; without it an existing file is an error.
+        Skip points already in ``out_csv`` as whole rows; without it an existing file is an error.
+
+    Raises
+    ------
+    LockHeldError
+        Another process is writing ``out_csv`` (its pid in the message).
+    ScenarioError
+        ``out_csv`` exists without ``resume``, or has other columns.
     """
     from dask.distributed import Client, LocalCluster, as_completed
 
-    from .run import ensure_fmus
+    from .run import ensure_fmus, note_stopping, signals_deferred
 
     out_csv = Path(out_csv)
-    if out_csv.exists() and not resume:
-        raise ScenarioError(f"{out_csv} exists: pass --resume to continue it, or choose another --out")
     out_csv.parent.mkdir(parents=True, exist_ok=True)
-    ensure_fmus()  # once here, so workers never build concurrently
-    done = finished_tasks(out_csv) if resume else set()
-    todo = [p for p in sweep.points if p.task_id not in done]
-    report = SweepReport(csv=out_csv, total=len(sweep.points), skipped=len(sweep.points) - len(todo))
-    sink = _CsvSink(out_csv, sweep.columns())
+    lock = ExclusiveLock(out_csv.with_name(out_csv.name + ".lock"), f"results CSV {out_csv}").acquire()
+    sink = None
     cluster = None
     try:
+        if out_csv.exists() and not resume:
+            raise ScenarioError(f"{out_csv} exists: pass --resume to continue it, or choose another --out")
+        finished = read_finished(out_csv, sweep.columns()) if resume else Finished(set())
+        if finished.torn:
+            _trim_torn_line(out_csv)  # before anything is appended; its point is not in `done`
+        ensure_fmus()  # once here, so workers never build concurrently
+        todo = [p for p in sweep.points if p.task_id not in finished.done]
+        report = SweepReport(csv=out_csv, total=len(sweep.points), skipped=len(sweep.points) - len(todo),
+                             malformed=finished.malformed, torn=finished.torn)
+        sink = _CsvSink(out_csv, sweep.columns())
         if scheduler:
             client = Client(scheduler)
         else:
@@ -323,13 +443,20 @@ def run_sweep(sweep: Sweep, out_csv: Path, *, scheduler: str | None = None, work
                         on_row(row)
                     bar.update(1)
             finally:
-                bar.close()
-                for f in futures:
-                    f.cancel()
+                with signals_deferred():
+                    bar.close()
+                    for f in futures:
+                        f.cancel()
+    except BaseException as exc:
+        note_stopping(exc)
+        raise
     finally:
-        sink.close()
-        if cluster is not None:
-            cluster.close()
+        with signals_deferred():  # a second signal must not leave the cluster's processes running
+            if sink is not None:
+                sink.close()
+            if cluster is not None:
+                cluster.close()
+            lock.release()
     return report
 
 
@@ -338,8 +465,9 @@ def _result_row(future, todo: list[Point], futures: list) -> dict[str, Any]:
         return future.result()
     except Exception as exc:  # noqa: BLE001 - e.g. a worker process that died (KilledWorker)
         point = todo[futures.index(future)]
+        lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
         return {"task": point.task_id, "controller": point.controller, **dict(point.values),
-                "status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_time": ""}
+                "status": "failed", "error": f"{type(exc).__name__}: " + " | ".join(lines[:3]), "wall_time": ""}
 
 
 def _progress(total: int, enabled: bool, name: str):
@@ -371,6 +499,6 @@ def sweep_names() -> list[str]:
     return sorted(p.stem for p in SWEEP_DIR.glob("*.toml"))
 
 
-__all__ = ["Point", "Sweep", "SweepReport", "finished_tasks", "load_sweep", "read_sweep_csv", "run_point",
-           "run_sweep", "sweep_from_data", "sweep_names"]
+__all__ = ["Finished", "Point", "Sweep", "SweepReport", "finished_tasks", "load_sweep", "read_finished",
+           "read_sweep_csv", "run_point", "run_sweep", "sweep_from_data", "sweep_names"]
 

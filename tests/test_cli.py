@@ -276,9 +276,9 @@ def test_run_that_diverges_is_marked_incomplete_with_the_partial_rows(capsys, sh
     assert np.all(np.isfinite(partial["plant.z5"]))
 
 
-def test_parameter_the_fmu_refuses_is_marked_incomplete(capsys, short_toml, tmp_path, fmus):
-    """Source: DESIGN.md Errors, an FMU rejects invalid parameters with fmi2Error and a message
-    naming the variable; RunFolder contract. Nothing was recorded, so there is no partial file."""
+def test_parameter_the_fmu_refuses_is_refused_before_the_run_folder(capsys, short_toml, tmp_path, fmus):
+    """Source: DESIGN.md Errors, an FMU rejects invalid parameters with a message naming the
+    variable; every input is checked before a run folder is made, so none is left behind."""
     out_dir = tmp_path / "refused"
     code, out, err = _cli(capsys, "run", short_toml, "--controller", "passive", "--set", "plant.max_substep=-1",
                           "--out", out_dir)
@@ -287,8 +287,7 @@ def test_parameter_the_fmu_refuses_is_marked_incomplete(capsys, short_toml, tmp_
     assert first.startswith("fullcar: error: ") and "'plant'" in first and "'max_substep'" in first
     assert "max_substep = -1.0" in err  # the FMU's log line, below the first line
     assert "Traceback" not in err
-    assert (out_dir / "INCOMPLETE").is_file() and not (out_dir / "COMPLETE").exists()
-    assert not list(out_dir.glob("*.csv"))
+    assert not out_dir.exists()
 
 
 def test_console_script_is_installed_and_runs():

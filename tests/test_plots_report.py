@@ -16,7 +16,7 @@ from scipy.io import loadmat
 
 from harness import plots, report, results
 from harness.metrics import ride_metrics
-from harness.results import ResultsFormatError, RunFolder, read_results_csv, series_of, write_results
+from harness.results import ResultsFormatError, RunFolder, RunFolderError, read_results_csv, series_of, write_results
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 DT, DURATION, FREQ = 1e-3, 8.0, 1.5  # s, s, Hz (12 whole periods)
@@ -135,7 +135,7 @@ def test_run_folder_complete(tmp_path):
     assert run.status == "running"
     assert (run.path / "RUNNING").exists()
     run.complete({"rms_z5": np.float64(0.01), "bad": float("nan"), "files": [tmp_path / "a.csv"]})
-    assert sorted(p.name for p in run.path.iterdir()) == ["COMPLETE", "summary.json"]
+    assert sorted(p.name for p in run.path.iterdir()) == ["COMPLETE", "MANIFEST", "summary.json"]
     assert json.loads((run.path / "summary.json").read_text()) == {
         "rms_z5": 0.01, "bad": None, "files": [str(tmp_path / "a.csv")]}
     assert RunFolder.status_of(run.path) == "complete"
@@ -146,10 +146,13 @@ def test_run_folder_complete(tmp_path):
 def test_run_folder_fail_and_rerun(tmp_path):
     run = RunFolder(tmp_path)
     run.fail("FmuError: plant: doStep failed at t = 1.5 s")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["INCOMPLETE"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["INCOMPLETE", "MANIFEST"]
     assert "doStep failed at t = 1.5 s" in (tmp_path / "INCOMPLETE").read_text()
-    RunFolder(tmp_path)  # a new run in the same folder clears the old markers
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["RUNNING"]
+    with pytest.raises(RunFolderError):  # a folder holds one run: another is refused ...
+        RunFolder(tmp_path)
+    RunFolder(tmp_path, replace=True)  # ... unless asked to replace it, which clears the old markers
+    # (plus its lock file, held while the run is open)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".lock", "MANIFEST", "RUNNING"]
 
 
 def test_run_folder_context_manager_marks_an_exception_incomplete(tmp_path):

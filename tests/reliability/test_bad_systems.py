@@ -245,7 +245,8 @@ def test_found_event_on_unknown_variable_is_not_refused_at_load(tmp_path):
 
 def test_found_percent_in_a_scenario_string_crashes_fullcar_run(fmus, tmp_path):
     """A scenario string with printf conversions must be refused like any bad value: `fullcar run`
-    exits 1 with one error line and the folder is marked INCOMPLETE.
+    exits 1 with one error line, and (inputs being checked before a run folder is made) no
+    folder is left behind.
 
     Found: the refusal message quotes the value and reaches the FMI logger as a printf format
     (see test_bad_calls.test_found_percent_in_a_refused_value_is_a_format_string): the process dies
@@ -256,9 +257,8 @@ def test_found_percent_in_a_scenario_string_crashes_fullcar_run(fmus, tmp_path):
     child = run_command(fullcar_command("run", str(path), "--controller", "passive", "--out", str(out)),
                         timeout=120)
     assert child.returncode == 1, child.describe()
-    from harness.results import RunFolder
-
-    assert RunFolder.status_of(out) == "incomplete"
+    assert "profile" in child.stderr and "Traceback" not in child.stderr, child.describe()
+    assert not out.exists()
 
 
 def test_found_oversized_recording_is_a_memory_error(tmp_path):
