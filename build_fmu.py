@@ -26,9 +26,12 @@ from pathlib import Path
 from types import ModuleType
 from xml.etree import ElementTree as ET
 
-ROOT = Path(__file__).resolve().parent
-FMU_SRC = ROOT / "fmu_src"
-DEFAULT_DEST = ROOT / "artifacts" / "fmus"
+from harness import paths
+
+FmuSources = paths.FmuSources
+# A tree laid out like fmu_src/ (a checkout), or the installed fullcar and fullcar_slaves packages.
+FMU_SRC = paths.fmu_sources()
+DEFAULT_DEST = paths.artifacts_dir() / "fmus"
 HASH_FILE = "resources/fullcar_build.txt"
 _ZIP_DATE = (2020, 1, 1, 0, 0, 0)
 
@@ -49,7 +52,7 @@ class FmuSpec:
 FMUS: tuple[FmuSpec, ...] = (
     FmuSpec("VehiclePlant", "vehicle_plant.py", "plant_vars"),
     FmuSpec("LqgController", "lqg_controller.py", "controller_vars"),
-    FmuSpec("PassiveController", "passive_controller.py", "controller_vars"),
+    FmuSpec("PassiveController", "passive_controller.py", "passive_controller_vars"),
     FmuSpec("RoadInput", "road_input.py", "road_vars"),
     FmuSpec("LqrController", "lqr_controller.py", "lqr_controller_vars"),
     FmuSpec("OutputFeedbackController", "output_feedback_controller.py", "output_feedback_controller_vars"),
@@ -61,10 +64,15 @@ class BuildError(RuntimeError):
     """An FMU could not be built or does not validate."""
 
 
-def requirements_table(src: Path = FMU_SRC) -> ModuleType:
-    """The requirements module of the tree ``src`` (``fullcar/fmi/requirements.py``, standard library only),
-    loaded from its file so that an FMU lists what its own bundle checks."""
-    path = Path(src) / REQUIREMENTS_TABLE
+def _sources(src: FmuSources | str | os.PathLike) -> FmuSources:
+    """``src`` as :class:`FmuSources`; a path is a tree laid out like ``fmu_src/``."""
+    return src if isinstance(src, FmuSources) else FmuSources.tree(src)
+
+
+def requirements_table(src: FmuSources | Path = FMU_SRC) -> ModuleType:
+    """The requirements module of the sources ``src`` (``fullcar/fmi/requirements.py``, standard library
+    only), loaded from its file so that an FMU lists what its own bundle checks."""
+    path = _sources(src).package / REQUIREMENTS_TABLE.relative_to("fullcar")
     name = f"_fullcar_requirements_{hashlib.sha256(path.read_bytes()).hexdigest()[:12]}"
     if name not in sys.modules:  # registered while it runs: its dataclasses look their module up
         spec = importlib.util.spec_from_file_location(name, path)
@@ -78,22 +86,30 @@ def requirements_table(src: Path = FMU_SRC) -> ModuleType:
     return sys.modules[name]
 
 
-def requirements_txt(spec: FmuSpec, src: Path = FMU_SRC) -> str:
+def requirements_txt(spec: FmuSpec, src: FmuSources | Path = FMU_SRC) -> str:
     """The resources/requirements.txt of the FMU ``spec`` built from ``src``."""
     table = requirements_table(src)
     if spec.name not in table.REQUIREMENTS:
-        raise BuildError(f"{spec.name}: no entry in {Path(src) / REQUIREMENTS_TABLE}")
+        where = _sources(src).package / REQUIREMENTS_TABLE.relative_to("fullcar")
+        raise BuildError(f"{spec.name}: no entry in {where}")
     return table.requirements_txt(spec.name)
 
 
-def source_hash(spec: FmuSpec, src: Path = FMU_SRC) -> str:
-    """Hash of everything that goes into the FMU (sources with the requirements table, pythonfmu version)."""
+def source_hash(spec: FmuSpec, src: FmuSources | Path = FMU_SRC) -> str:
+    """Hash of everything that goes into the FMU (sources with the requirements table, pythonfmu version).
+
+    Files are named as in ``fmu_src/`` (``fullcar/...``, the script's name), so a checkout and a
+    regular install of the same sources give the same hash.
+    """
     import pythonfmu
 
+    sources = _sources(src)
     h = hashlib.sha256()
-    files = sorted((src / "fullcar").rglob("*.py")) + [src / spec.script]
-    for f in files:
-        h.update(f.relative_to(src).as_posix().encode())
+    named = [("fullcar/" + f.relative_to(sources.package).as_posix(), f)
+             for f in sorted(sources.package.rglob("*.py"))]
+    named.append((spec.script, sources.slaves / spec.script))
+    for name, f in named:
+        h.update(name.encode())
         h.update(f.read_bytes())
     h.update(Path(__file__).read_bytes())
     h.update(pythonfmu.__version__.encode())
@@ -103,18 +119,19 @@ def source_hash(spec: FmuSpec, src: Path = FMU_SRC) -> str:
 _IMPORT = re.compile(r"^(from|import) fullcar(?=[ .])", re.MULTILINE)
 
 
-def _stage(spec: FmuSpec, digest: str, stage: Path, src: Path) -> Path:
+def _stage(spec: FmuSpec, digest: str, stage: Path, src: FmuSources | Path) -> Path:
     """Copy the slave script and the physics package under build-unique names."""
+    sources = _sources(src)
     package = f"fullcar_{digest}"
-    shutil.copytree(src / "fullcar", stage / package,
+    shutil.copytree(sources.package, stage / package,
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    text = (src / spec.script).read_text()
+    text = (sources.slaves / spec.script).read_text()
     text = _IMPORT.sub(lambda m: f"{m.group(1)} {package}", text)
     if re.search(r"^(from|import) fullcar\b(?!_)", text, re.MULTILINE):
         raise BuildError(f"{spec.script}: an import of fullcar was not redirected to the bundle")
     script = stage / f"{Path(spec.script).stem}_{digest}.py"
     script.write_text(text)
-    (stage / "requirements.txt").write_text(requirements_txt(spec, src))
+    (stage / "requirements.txt").write_text(requirements_txt(spec, sources))
     return script
 
 
@@ -184,15 +201,19 @@ def _rezip(src: Path, dest: Path, spec: FmuSpec, digest: str, interface: ModuleT
         fd, tmp_name = tempfile.mkstemp(prefix=f".{dest.stem}-", suffix=".fmu.part", dir=dest.parent)
         os.close(fd)
         tmp = Path(tmp_name)
-        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
-            for name in names:
-                data = zin.read(name)
-                if name == "modelDescription.xml":
-                    data = _patch_model_description(data, spec, digest, interface)
-                zout.writestr(zipfile.ZipInfo(name, _ZIP_DATE), data, compress_type=zipfile.ZIP_DEFLATED)
-            zout.writestr(zipfile.ZipInfo(HASH_FILE, _ZIP_DATE), digest + "\n")
-    tmp.chmod(0o644)  # mkstemp creates it private
-    tmp.replace(dest)  # atomic: a run using the old FMU keeps its extracted copy
+        try:
+            with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
+                for name in names:
+                    data = zin.read(name)
+                    if name == "modelDescription.xml":
+                        data = _patch_model_description(data, spec, digest, interface)
+                    zout.writestr(zipfile.ZipInfo(name, _ZIP_DATE), data, compress_type=zipfile.ZIP_DEFLATED)
+                zout.writestr(zipfile.ZipInfo(HASH_FILE, _ZIP_DATE), digest + "\n")
+            tmp.chmod(0o644)  # mkstemp creates it private
+            tmp.replace(dest)  # atomic: a run using the old FMU keeps its extracted copy
+        finally:
+            # after a failure or an interrupt (KeyboardInterrupt, SIGTERM) no half-written file stays
+            tmp.unlink(missing_ok=True)
 
 
 def built_hash(fmu: Path) -> str | None:
@@ -211,8 +232,9 @@ def validate(fmu: Path) -> list[str]:
     return list(validate_fmu(str(fmu)))
 
 
-def build_one(spec: FmuSpec, dest: Path, force: bool = False, src: Path = FMU_SRC) -> Path:
-    """Build (if its sources changed) and validate one FMU from the tree ``src``; return its path."""
+def build_one(spec: FmuSpec, dest: Path, force: bool = False, src: FmuSources | Path = FMU_SRC) -> Path:
+    """Build (if its sources changed) and validate one FMU from ``src`` (a tree laid out like
+    ``fmu_src/``, or :class:`FmuSources`); return its path."""
     from pythonfmu import FmuBuilder
 
     digest = source_hash(spec, src)
@@ -222,7 +244,7 @@ def build_one(spec: FmuSpec, dest: Path, force: bool = False, src: Path = FMU_SR
     with tempfile.TemporaryDirectory(prefix="fullcar_build_") as tmp:
         stage = Path(tmp) / "stage"
         stage.mkdir()
-        script = _stage(spec, digest, stage, Path(src))
+        script = _stage(spec, digest, stage, src)
         raw = Path(tmp) / f"{spec.name}.raw.fmu"
         sys.path.insert(0, str(stage))
         try:
@@ -241,7 +263,7 @@ def build_one(spec: FmuSpec, dest: Path, force: bool = False, src: Path = FMU_SR
     return target
 
 
-def build_all(dest: Path = DEFAULT_DEST, force: bool = False, src: Path = FMU_SRC) -> list[Path]:
+def build_all(dest: Path = DEFAULT_DEST, force: bool = False, src: FmuSources | Path = FMU_SRC) -> list[Path]:
     """Build every FMU into ``dest``; raise BuildError on any validation problem."""
     return [build_one(spec, Path(dest), force, src) for spec in FMUS]
 

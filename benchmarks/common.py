@@ -10,11 +10,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from pathlib import Path
 from typing import Any, Callable
 
+from harness import paths
+
 MARKER = "BENCH-RESULT "
-ROOT = Path(__file__).resolve().parent.parent
+# the folder holding the harness and benchmarks packages (a checkout, or site-packages)
+ROOT = paths.import_root()
 TASKS: dict[str, Callable[[dict], dict]] = {}
 
 # The shipped scenario every benchmark runs, unless told otherwise.

@@ -4,7 +4,7 @@ Each task prints one line ``BENCH-RESULT <json>`` on stdout (FMUs and peer tools
 their own lines around it) and the process then leaves with ``os._exit(0)``: pythonfmu FMUs
 leave Python objects owned by C++ code behind, and a normal interpreter shutdown after
 several tools ran them has been seen to abort ("corrupted double-linked list"). For the same
-reason FMPy is never allowed to unload an FMU library (``_FMU.freeLibrary`` is a no-op).
+reason FMPy is never allowed to unload an FMU library (``harness.cosim.fmi.keep_libraries_loaded``).
 
 Times are ``time.perf_counter`` seconds. ``process_to_task`` is the time from the first line
 of this module to the task's start (interpreter start-up is what the parent adds on top).

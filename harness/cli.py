@@ -7,9 +7,12 @@
     fullcar export-ssp [--system active|passive] [--scenario NAME] [-o FILE]
     fullcar sweep SWEEP [--workers N | --scheduler tcp://host:port] [--out CSV] [--resume]
     fullcar weights [--body-acc A --travel Z --tire T --force F]   q1..q4 from allowed RMS values
-    fullcar verify [--quick]             regenerate docs/verification.md
-    fullcar bench [--quick]              regenerate docs/performance.md
+    fullcar verify [--only S,S] [--quick] [--out DIR | --write-docs]   artifacts/verify/verification.md
+    fullcar bench [--only S ...] [--quick] [--out DIR | --write-docs]  artifacts/bench/performance.md
 
+``verify`` and ``bench`` rewrite the committed docs/ only with ``--write-docs`` and only from a
+full run; a refused request (unknown section, ``--write-docs`` with ``--quick``/``--only``/``--out``)
+exits with 2 before anything runs. Outputs go under the artifacts folder (:mod:`harness.paths`).
 Errors are one line on stderr (``--debug`` adds the traceback) and a non-zero exit code.
 Every input is checked before anything is run or written. A run longer than ``max_steps``
 (default 1e8 steps) needs ``--allow-long``. An ``--out`` folder that holds another run is
@@ -26,6 +29,7 @@ import sys
 import traceback
 from pathlib import Path
 
+from . import paths
 from .errors import HarnessError
 
 
@@ -97,18 +101,17 @@ def cmd_export_ssp(args) -> int:
         system.name = args.system
     else:
         system = shipped_system(args.system)
-    out = Path(args.output or f"artifacts/{args.system}.ssp")
+    out = Path(args.output) if args.output else paths.artifacts_dir() / f"{args.system}.ssp"
     out.parent.mkdir(parents=True, exist_ok=True)
     print(export_ssp(system, out))
     return 0
 
 
 def cmd_sweep(args) -> int:
-    from .run import RUNS_DIR
     from .sweep import load_sweep, run_sweep
 
     sweep = load_sweep(args.sweep, base_overrides=[_ALLOW_LONG] if args.allow_long else [])
-    out = args.out or RUNS_DIR.parent / "sweeps" / f"{sweep.name}.csv"
+    out = args.out or paths.artifacts_dir() / "sweeps" / f"{sweep.name}.csv"
     report = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
                        progress=True)
     print(report)
@@ -130,17 +133,39 @@ def cmd_weights(args) -> int:
     return 0 if result.feasible else 4
 
 
-def cmd_verify(args) -> int:
-    from .verify import write_document
+def _refused(exc: Exception) -> int:
+    print(f"fullcar: error: {exc}", file=sys.stderr)
+    return 2
 
-    print(write_document(quick=args.quick, only=args.only.split(",") if args.only else None))
+
+def cmd_verify(args) -> int:
+    from .verify import OutputRequestError, VerifySettings, run_verification
+
+    only = tuple(args.only.split(",")) if args.only is not None else None
+    settings = VerifySettings(quick=args.quick, only=only, out=args.out, write_docs=args.write_docs)
+    try:
+        settings.sections(), settings.folder()  # refused before anything runs
+    except OutputRequestError as exc:
+        return _refused(exc)
+    print(f"verification written to {run_verification(settings)}")
     return 0
 
 
 def cmd_bench(args) -> int:
-    from benchmarks.suite import main as bench_main
+    from benchmarks.suite import REPORT, BenchSettings, run_bench
 
-    return bench_main(["--quick"] if args.quick else [])
+    from .verify import OutputRequestError
+
+    settings = BenchSettings(quick=args.quick, only=tuple(args.only) if args.only else None, out=args.out,
+                             write_docs=args.write_docs)
+    try:
+        settings.sections()  # refused before anything runs
+        folder = settings.folder()
+    except OutputRequestError as exc:
+        return _refused(exc)
+    status = run_bench(settings)
+    print(f"benchmark report written to {folder / REPORT}")
+    return status
 
 
 def _allow_long(p: argparse.ArgumentParser) -> None:
@@ -190,12 +215,23 @@ def parser() -> argparse.ArgumentParser:
     q.add_argument("--force", type=float, help="allowed RMS actuator force, each corner [N]")
     q.add_argument("--controller", choices=["lqg", "lqr"], default="lqg", help="loop the RMS values are for")
     q.set_defaults(func=cmd_weights)
-    v = sub.add_parser("verify", help="run the verification checks and write docs/verification.md")
-    v.add_argument("--quick", action="store_true", help="fewer points, shorter runs")
-    v.add_argument("--only", help="comma-separated sections (monolithic, peers, linear_theory, kalman, paper, c_host)")
+    v = sub.add_parser("verify", help="run the verification checks; writes artifacts/verify/ "
+                                      "(docs/ with --write-docs)")
+    v.add_argument("--quick", action="store_true", help="fewer points, shorter runs (not with --write-docs)")
+    v.add_argument("--only", help="comma-separated sections: monolithic, peers, linear_theory, kalman, paper, "
+                                  "c_host (not with --write-docs)")
+    v.add_argument("--out", type=Path, help="output folder (default artifacts/verify/)")
+    v.add_argument("--write-docs", action="store_true",
+                   help="rewrite the committed docs/verification.md (full runs only)")
     v.set_defaults(func=cmd_verify)
-    b = sub.add_parser("bench", help="run the benchmark suite and write docs/performance.md")
-    b.add_argument("--quick", action="store_true", help="short runs (a smoke test, not a measurement)")
+    b = sub.add_parser("bench", help="run the benchmark suite; writes artifacts/bench/ (docs/ with --write-docs)")
+    b.add_argument("--quick", action="store_true",
+                   help="short runs (a smoke test, not a measurement; not with --write-docs)")
+    b.add_argument("--only", action="append", metavar="SECTION",
+                   help="run only this section (repeatable; not with --write-docs)")
+    b.add_argument("--out", type=Path, help="output folder (default artifacts/bench/)")
+    b.add_argument("--write-docs", action="store_true",
+                   help="rewrite the committed docs/performance.md (full runs only)")
     b.set_defaults(func=cmd_bench)
     return p
 

@@ -1,8 +1,7 @@
 """Running scenarios: one controller, or several on the same road with a report.
 
 This is the vehicle-aware layer over the FMI-only master: it builds the system for a
-scenario and a controller (the shipped ``active`` system with the controller component's
-FMU swapped), records, computes the ride metrics and writes result files, figures and
+scenario and a controller (:func:`harness.ssp.vehicle_system`), records, computes the ride metrics and writes result files, figures and
 ``report.md`` into a run folder that is marked COMPLETE only when everything is written.
 
 Every input is checked before the run folder is created (parameter values, the system,
@@ -13,7 +12,6 @@ with ``128 + signal``.
 """
 from __future__ import annotations
 
-import copy
 import datetime as _dt
 import logging
 import signal
@@ -30,9 +28,9 @@ from .master import Master, RunSummary
 from .metrics import ride_metrics
 from .observers import ProgressObserver, Recorder
 from .results import LockHeldError, RunFolder, RunFolderError, series_of, write_results
-from .scenario import CONTROLLERS, Scenario, resolve_controller, samples_after_settle
-from .ssp import FMU_DIR, shipped_system
-from .system import Connection, System
+from .scenario import CONTROLLERS, Scenario, controller_parameter_names, resolve_controller, samples_after_settle
+from .ssp import FMU_DIR, variables_of, vehicle_system
+from .system import System
 
 _log = logging.getLogger("harness.run")
 RUNS_DIR = FMU_DIR.parent / "runs"
@@ -66,38 +64,25 @@ def ensure_fmus(quiet: bool = True) -> list[Path]:
 
 
 def system_for(scenario: Scenario, controller: str) -> System:
-    """The shipped system with ``controller``'s FMU and the scenario's parameters.
+    """The vehicle system (:func:`~harness.ssp.vehicle_system`) with ``controller``'s FMU and
+    the scenario's parameters.
 
-    A controller reads plant (or road) outputs through inputs of the same names; the
-    connections to it are made for every such input its FMU declares, so controllers with
-    other sensor sets (a full-state LQR reading the road too, skyhook) swap in without
-    another system file.
+    The controller is given only the parameters its FMU declares among those of any
+    controller: a ``[controller]`` key meant for another of the scenario's controllers, or the
+    design vehicle for a controller without a design model, is not sent to it. A name no
+    controller has is sent, so that the master refuses it by name (a scenario built in code
+    skips the check at load).
     """
     label = resolve_controller(controller)
-    system = copy.deepcopy(shipped_system("active"))
-    system.name = f"{scenario.name}-{label}"
-    fmu = FMU_DIR / CONTROLLERS[label]
-    system.component("controller").fmu = fmu
-    system.connections = [c for c in system.connections if c.target != "controller"]
-    sources = {name: comp for comp in ("road", "plant")  # plant outputs win a name clash
-               for name in _variables(system.component(comp).fmu, "output")}
-    for name in _variables(fmu, "input"):
-        if name in sources:
-            system.connections.append(Connection(sources[name], name, "controller", name))
-    for name, values in scenario.component_parameters().items():
-        system.component(name).parameters.update(values)
+    system = vehicle_system(FMU_DIR / CONTROLLERS[label], f"{scenario.name}-{label}")
+    params = scenario.component_parameters()
+    for component in system.components:
+        values = params[component.name]
+        if component.name == "controller":
+            others = controller_parameter_names() - set(variables_of(component.fmu, "parameter"))
+            values = {k: v for k, v in values.items() if k not in others}
+        component.parameters.update(values)
     return system
-
-
-def _variables(fmu: Path, causality: str) -> list[str]:
-    """Names of the FMU's variables of one causality (missing file: none; the master reports it)."""
-    from .master import load_model_description
-
-    try:
-        md = load_model_description(fmu)
-    except Exception:  # noqa: BLE001 - validation of the system says what is wrong with the file
-        return []
-    return [v.name for v in md.modelVariables if v.causality == causality]
 
 
 def recorder_for(scenario: Scenario) -> Recorder:

@@ -26,7 +26,9 @@ the run could not use, before anything runs: times that are not finite numbers (
 times it reaches or does not divide the run, a ``settle_time`` that leaves the metrics
 fewer than two samples, an empty or unknown ``record`` name, and a parameter or event
 value of the wrong type or one its FMU would refuse (checked with the FMU's own rules,
-``fullcar.cores``). A run longer than ``max_steps`` (default :data:`MAX_STEPS`, 1e8 steps:
+``fullcar.fmi.cores``). A ``[controller]`` key or controller event is refused only if no
+controller of ``controllers`` declares it; a run sends each controller only the parameters
+its FMU declares. A run longer than ``max_steps`` (default :data:`MAX_STEPS`, 1e8 steps:
 hours of wall time and, recorded every step, tens of gigabytes) is refused with its length
 in steps unless the scenario raises ``max_steps`` (``inf`` lifts it; ``fullcar --allow-long``).
 """
@@ -35,17 +37,23 @@ from __future__ import annotations
 import math
 import re
 import sys
-import tomllib
+
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
 from fullcar.params import PARAMETER_NAMES, VehicleParams
 
+from . import paths
 from .errors import ScenarioError
 from .master import Event, RunSettings
 
-SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+SCENARIO_DIR = paths.data_dir("scenarios")
 
 # Controller label -> FMU file that plays the `controller` component.
 CONTROLLERS: dict[str, str] = {
@@ -83,9 +91,17 @@ _MIN_SETTLED_SAMPLES = 2  # a time step, a PSD and an RMS need at least two samp
 
 _INT32 = (-2**31, 2**31 - 1)
 
-# Controller label -> its FMU's core (fullcar.cores), which holds the FMU's own value checks.
-_CORES = {"passive": "PassiveCore", "lqg": "LqgCore", "lqr": "LqrCore", "output": "OutputFeedbackCore",
-          "skyhook": "SkyhookCore"}
+# Component role or controller label -> its FMU's core (module of fullcar.fmi.cores, class), which
+# holds the FMU's own value checks, and its variable table (function of fullcar.fmi.variables).
+_CORES: dict[str, tuple[str, str, str]] = {
+    "road": ("road", "RoadCore", "road_vars"),
+    "plant": ("plant", "PlantCore", "plant_vars"),
+    "passive": ("sampled", "PassiveCore", "passive_controller_vars"),
+    "lqg": ("lqg", "LqgCore", "controller_vars"),
+    "lqr": ("lqr", "LqrCore", "lqr_controller_vars"),
+    "output": ("output_feedback", "OutputFeedbackCore", "output_feedback_controller_vars"),
+    "skyhook": ("skyhook", "SkyhookCore", "skyhook_controller_vars"),
+}
 
 
 @dataclass(frozen=True)
@@ -400,8 +416,9 @@ def from_data(data: dict[str, Any], name: str, source: str = "<data>", text: str
     repeated = sorted({r for r in record if record.count(r) > 1})
     if repeated:
         raise ScenarioError(f"{source}: record lists {', '.join(repeated)} more than once")
-    _check_component_keys({k: _section(data, k, source) for k in ("road", "plant")}, controller, events, source)
-    _check_record_names(record, source)
+    _check_component_keys({k: _section(data, k, source) for k in ("road", "plant")}, controller, events,
+                          controllers, source)
+    _check_record_names(record, controllers, source)
     scenario = Scenario(
         name=name, description=str(data.get("description", "")), controllers=controllers,
         start_time=start_time, stop_time=stop_time, step=step, algorithm=algorithm,
@@ -421,7 +438,7 @@ def from_data(data: dict[str, Any], name: str, source: str = "<data>", text: str
 
 
 def _fmi_value(var: Any, value: Any) -> Any:
-    """``value`` as the FMU variable ``var`` (fullcar.interface.Var) takes it; ValueError (its
+    """``value`` as the FMU variable ``var`` (fullcar.fmi.variables.Var) takes it; ValueError (its
     message starting with the value) if it does not fit."""
     shown = _shown(value)
     if var.type == "Real":
@@ -457,20 +474,37 @@ def _fmi_value(var: Any, value: Any) -> Any:
 
 
 def _core(role: str, controller: str) -> Any:
-    from fullcar import cores
+    """A fresh core of the FMU in ``role`` of a run with ``controller``; only that core's module
+    is imported (a design core loads python-control, the road's does not)."""
+    import importlib
 
-    if role == "controller":
-        return getattr(cores, _CORES[resolve_controller(controller)])()
-    return cores.RoadCore() if role == "road" else cores.PlantCore()
+    key = resolve_controller(controller) if role == "controller" else role
+    module, name, _ = _CORES[key]
+    return getattr(importlib.import_module(f"fullcar.fmi.cores.{module}"), name)()
+
+
+def _table(key: str) -> list:
+    """The variable table of a component role or controller label (``fullcar.fmi.variables``)."""
+    from fullcar.fmi import variables
+
+    return getattr(variables, _CORES[key][2])()
+
+
+def controller_parameter_names(controller: str | None = None) -> set[str]:
+    """Parameters the FMU of ``controller`` declares (``fullcar.fmi.variables``); with no
+    controller, those any controller declares."""
+    labels = [resolve_controller(controller)] if controller else list(CONTROLLERS)
+    return set().union(*({v.name for v in _table(label) if v.causality == "parameter"} for label in labels))
 
 
 def check_parameter_values(scenario: Scenario, controller: str) -> None:
     """Refuse, naming ``component.parameter`` and the reason, a parameter or event value that a
     run with ``controller`` could not use: of the wrong type, out of range (a 32-bit FMI Integer,
     a declared minimum), or refused by the FMU's own check of its parameters as a whole
-    (``fullcar.cores``, the code the FMU runs), so it fails here and not after the run started.
+    (``fullcar.fmi.cores``, the code the FMU runs), so it fails here and not after the run started.
 
-    Names a component's FMU does not have are left to the master, which names them too.
+    Names a component's FMU does not declare are not sent to it (a key meant for another of the
+    scenario's controllers), so they are not checked here.
     """
     try:
         params = scenario.component_parameters()
@@ -505,45 +539,49 @@ def check_parameter_values(scenario: Scenario, controller: str) -> None:
                                     f"{exc}") from None
 
 
-def _known_variables(causalities: tuple[str, ...] = ("parameter", "input")) -> dict[str, set[str]]:
+def _known_variables(controllers: Sequence[str],
+                     causalities: tuple[str, ...] = ("parameter", "input")) -> dict[str, set[str]]:
     """Variables of the given causalities (default: the settable ones) of each component role,
-    from fullcar.interface; the controller role takes any variable of any registered controller."""
-    from fullcar import interface
+    from fullcar.fmi.variables; the controller role takes a variable any of ``controllers`` has."""
+    def named(key):
+        return {v.name for v in _table(key) if v.causality in causalities}
 
-    def named(table):
-        return {v.name for v in table if v.causality in causalities}
-
-    controllers = set().union(*(named(f()) for f in (
-        interface.controller_vars, interface.lqr_controller_vars,
-        interface.output_feedback_controller_vars, interface.skyhook_controller_vars)))
-    return {"road": named(interface.road_vars()), "plant": named(interface.plant_vars()),
-            "controller": controllers}
+    return {"road": named("road"), "plant": named("plant"),
+            "controller": set().union(*(named(c) for c in controllers))}
 
 
-def _check_record_names(record: Sequence[str], source: str) -> None:
-    known = _known_variables(("parameter", "input", "output"))
+def _which(controllers: Sequence[str]) -> str:
+    return f"none of the controllers {', '.join(controllers)} has"
+
+
+def _check_record_names(record: Sequence[str], controllers: Sequence[str], source: str) -> None:
+    known = _known_variables(controllers, ("parameter", "input", "output"))
     for name in record:
         component, _, variable = name.partition(".")
         if component not in known:
             raise ScenarioError(f"{source}: record {name!r}: component {component!r} is not one of "
                                 f"{', '.join(known)}")
         if variable not in known[component]:
-            raise ScenarioError(f"{source}: record {name!r}: {component} has no variable {variable!r}")
+            owner = _which(controllers) if component == "controller" else f"{component} has"
+            raise ScenarioError(f"{source}: record {name!r}: {owner} no variable {variable!r}")
 
 
-def _check_component_keys(data: dict, controller: dict, events: list[Event], source: str) -> None:
-    known = _known_variables()
+def _check_component_keys(data: dict, controller: dict, events: list[Event], controllers: Sequence[str],
+                          source: str) -> None:
+    known = _known_variables(controllers)
     for section, values in (("road", data.get("road", {})), ("plant", data.get("plant", {})),
                             ("controller", controller)):
         bad = sorted(set(values) - known[section])
         if bad:
-            raise ScenarioError(f"{source}: [{section}] unknown parameter(s) {', '.join(bad)}")
+            why = f" ({_which(controllers)} them)" if section == "controller" else ""
+            raise ScenarioError(f"{source}: [{section}] unknown parameter(s) {', '.join(bad)}{why}")
     for i, ev in enumerate(events):
         if ev.component not in known:
             raise ScenarioError(f"{source}: events[{i}] component {ev.component!r} is not one of "
                                 f"{', '.join(known)}")
         if ev.variable not in known[ev.component]:
-            raise ScenarioError(f"{source}: events[{i}] {ev.component} has no variable {ev.variable!r}")
+            owner = _which(controllers) if ev.component == "controller" else f"{ev.component} has"
+            raise ScenarioError(f"{source}: events[{i}] {owner} no variable {ev.variable!r}")
 
 
 def _list_of(value: Any, kind: type) -> bool:
@@ -596,5 +634,6 @@ def list_scenarios() -> list[str]:
 
 
 __all__ = ["CONTROLLERS", "DEFAULT_RECORD", "MAX_STEPS", "Scenario", "apply_overrides", "check_parameter_values",
+           "controller_parameter_names",
            "from_data", "list_scenarios", "load_scenario", "parse_toml", "resolve_controller",
            "samples_after_settle"]

@@ -49,12 +49,13 @@ from typing import Any, Callable
 
 import numpy as np
 
+from . import paths
 from .errors import ScenarioError
 from .metrics import METRIC_DESCRIPTIONS, METRIC_INPUTS
 from .results import ExclusiveLock
 from .scenario import CONTROLLERS, Scenario, load_scenario, parse_toml, resolve_controller
 
-SWEEP_DIR = Path(__file__).resolve().parent / "sweeps"
+SWEEP_DIR = paths.data_dir("sweeps")
 _TOP_KEYS = {"base", "controllers", "set", "grid", "random", "description"}
 _FIXED_COLUMNS = ("task", "controller", "status", "error", "wall_time")
 METRIC_COLUMNS = tuple(METRIC_DESCRIPTIONS) + ("saturated_samples",)

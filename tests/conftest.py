@@ -7,13 +7,14 @@ if _FMU_SRC not in sys.path:
     sys.path.insert(0, _FMU_SRC)
 
 import pytest
-from fmpy.fmi1 import _FMU
+
+from harness.cosim.fmi import keep_libraries_loaded
 
 # FMPy unloads an FMU's shared library in freeInstance (simulate_fmu does so at its end).
 # Unloading a pythonfmu library corrupts the heap at interpreter exit ("corrupted
 # double-linked list", exit code 134): see docs/reliability.md. Libraries stay loaded here,
 # as in the harness's master.
-_FMU.freeLibrary = lambda self: None
+keep_libraries_loaded()
 
 
 @pytest.fixture(scope="session")

@@ -1,17 +1,14 @@
 """Low-level FMPy access to an FMU for tests, with the FMU's log captured in a list."""
 from __future__ import annotations
 
-from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmpy import read_model_description
-from fmpy.fmi1 import calloc, free
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy.logging import addLoggerProxy
+from fmpy.fmi2 import FMU2Slave
 
 from harness.archives import unpack
+from harness.cosim.fmi import fmi2_callbacks
 
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
@@ -93,14 +90,9 @@ def open_fmu(path: Path, instance: str = "instance", unzipdir: str | None = None
                     instanceName=instance)
     opened = OpenFmu(fmu=fmu, md=md, vr={v.name: v.valueReference for v in md.modelVariables})
 
-    def logger(component, name, status, category, message):
-        opened.log.append(f"[{STATUS[status]}] {message.decode('utf-8', 'replace')}")
+    def logger(status, category, message):
+        opened.log.append(f"[{STATUS[status]}] {message}")
 
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(callbacks))
-    opened.callbacks = (callbacks, logger)
-    fmu.instantiate(callbacks=callbacks, loggingOn=True)
+    opened.callbacks = fmi2_callbacks(logger=logger)
+    fmu.instantiate(callbacks=opened.callbacks, loggingOn=True)
     return opened

@@ -351,8 +351,9 @@ def test_infeasible_limits_are_reported_with_the_conflict():
 
 def test_new_fmus_validate_and_swap_in(fmus):
     """FMPy's validator finds no problem; outputs are LqgController's (u1..u4, saturated_samples: names,
-    types, causality, variability); every input is named as a plant or road output; every LqgController
-    parameter is accepted (so scenarios written for it run unchanged)."""
+    types, causality, variability); every input is named as a plant or road output; the parameters are
+    each design's own (the specified tables: LQR has no estimator, so no sensor noise; skyhook has
+    its gains, clock and limit, and the vehicle geometry of its lever arms)."""
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
 
@@ -365,7 +366,14 @@ def test_new_fmus_validate_and_swap_in(fmus):
         assert validate_fmu(str(fmus[name])) == []
         assert variables(name, "output") == variables("LqgController", "output")
         assert {v[0] for v in variables(name, "input")} <= sources
-        assert set(variables("LqgController", "parameter")) <= set(variables(name, "parameter"))
+        own = {v[0] for v in variables(name, "parameter")}
+        lqg = {v[0] for v in variables("LqgController", "parameter")}
+        if name == "LqrController":
+            assert own == lqg - {"noise_zr", "noise_acc", "noise_rate"}
+        elif name == "OutputFeedbackController":
+            assert own == lqg
+        else:
+            assert own == {"c_sky", "c_ground", "mode", "c_max", "u_max", "sample_period", "a", "b", "s", "active"}
         md = read_model_description(str(fmus[name]))
         assert all(o.dependencies == [] for o in md.outputs)  # u is sampled and held: no feedthrough
 

@@ -287,8 +287,8 @@ def test_state_get_set_and_serialize_roll_back(fmi3_fmus, opened, name):
 
 FAULTY = """
     from ctypes import byref, c_bool, c_double
-    from fmpy.fmi1 import _FMU, FMICallException
-    _FMU.freeLibrary = lambda self: None
+    from harness.cosim.fmi import keep_libraries_loaded
+    keep_libraries_loaded()
     from fmu3_helpers import open_fmu3
     results = {}
     for mode in ("fail_time", "error_time", "refuse_time", "stop_time"):
@@ -339,10 +339,10 @@ def fmi2_gain(tmp_path_factory) -> Path:
 
 MIXED = """
     from fmpy import read_model_description
-    from fmpy.fmi1 import _FMU
     from fmpy.fmi2 import FMU2Slave
     from fmpy.fmi3 import FMU3Slave
-    _FMU.freeLibrary = lambda self: None  # as the harness: libraries stay loaded
+    from harness.cosim.fmi import keep_libraries_loaded
+    keep_libraries_loaded()  # as the harness: libraries stay loaded
     from fmu3_helpers import extracted
 
     def load(path, cls, name):

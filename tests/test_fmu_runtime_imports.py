@@ -20,7 +20,10 @@ import os
 import re
 import subprocess
 import sys
-import tomllib
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 from pathlib import Path
 
 import pytest
@@ -166,23 +169,16 @@ def _child(jobs: list[dict], missing: list[str]) -> None:
             return None
 
     sys.meta_path.insert(0, Missing())
-    from ctypes import byref
-
     from fmpy import extract, read_model_description
-    from fmpy.fmi1 import _FMU, calloc, free
-    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-    from fmpy.logging import addLoggerProxy
+    from fmpy.fmi2 import FMU2Slave
 
-    _FMU.freeLibrary = lambda self: None  # as the harness: a pythonfmu library is never unloaded
+    from harness.cosim.fmi import fmi2_callbacks, keep_libraries_loaded
+
+    keep_libraries_loaded()  # as the harness: a pythonfmu library is never unloaded
     results = []
     for job in jobs:
         logs: list[tuple[int, str]] = []
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: logs.append((status, msg.decode())))
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(cb))
+        cb = fmi2_callbacks(logger=lambda status, category, message, logs=logs: logs.append((status, message)))
         md = read_model_description(job["path"])
         fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(job["path"]),
                         modelIdentifier=md.coSimulation.modelIdentifier, instanceName=job["name"])

@@ -11,7 +11,6 @@ import pytest
 from fullcar.assembly import settings_from_parameters
 from fullcar.fmi.cores.plant import PlantCore
 from fullcar.fmi.cores.road import RoadCore
-from fullcar.fmi.cores.sampled import PassiveCore
 from fullcar.fmi.cores.skyhook import SkyhookCore
 from fullcar.lqg_settings import LqgSettings
 from fullcar.params import ParameterError, VehicleParams
@@ -49,9 +48,8 @@ def test_a_value_out_of_range_is_refused_by_the_settings_that_own_it():
 @pytest.mark.parametrize("core, method, expected", [
     (PlantCore, "settings", (VehicleParams(), PlantSettings())),
     (RoadCore, "settings", RoadSettings()),
-    (PassiveCore, "design_inputs", (LqgSettings(), VehicleParams())),
-    (SkyhookCore, "skyhook_inputs", (LqgSettings(), VehicleParams(), SkyhookSettings())),
-], ids=["plant", "road", "controller", "skyhook"])
+    (SkyhookCore, "skyhook_inputs", (VehicleParams(), SkyhookSettings())),
+], ids=["plant", "road", "skyhook"])
 def test_an_fmus_default_parameters_assemble_to_the_default_settings(core, method, expected):
     assert getattr(core(), method)() == expected
 

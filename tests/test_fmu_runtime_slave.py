@@ -127,10 +127,11 @@ def _child(paths: dict[str, str]) -> None:
     import gc
 
     from fmpy import extract, read_model_description
-    from fmpy.fmi1 import _FMU
     from fmpy.fmi2 import FMU2Slave
 
-    _FMU.freeLibrary = lambda self: None  # as the harness: a pythonfmu library is never unloaded
+    from harness.cosim.fmi import keep_libraries_loaded
+
+    keep_libraries_loaded()  # as the harness: a pythonfmu library is never unloaded
     result = {}
     for name, path in paths.items():
         md = read_model_description(path)

@@ -40,12 +40,15 @@ def test_model_description_is_complete(fmus):
     assert all(o.dependencies == [] for o in controller.outputs)  # no feedthrough: u is sampled and held
 
 
-def test_controllers_have_identical_interfaces(fmus):
-    """Swapping Passive for Lqg must need no other change in a system: same names, types, causalities."""
-    def interface(path):
+def test_controllers_have_identical_signals_and_their_own_parameters(fmus):
+    """Swapping Passive for Lqg must need no other change in a system: same inputs and outputs (names,
+    types, causalities); each declares only the parameters it uses (PassiveController: its sample clock)."""
+    def interface(path, signals):
         md = read_model_description(str(path))
-        return [(v.name, v.type, v.causality, v.variability) for v in md.modelVariables]
-    assert interface(fmus["LqgController"]) == interface(fmus["PassiveController"])
+        return [(v.name, v.type, v.causality, v.variability) for v in md.modelVariables
+                if (v.causality != "parameter") == signals]
+    assert interface(fmus["LqgController"], True) == interface(fmus["PassiveController"], True)
+    assert interface(fmus["PassiveController"], False) == [("sample_period", "Real", "parameter", "fixed")]
 
 
 def test_rebuild_is_idempotent(fmus, tmp_path):
@@ -230,7 +233,7 @@ def test_two_builds_and_a_host_fullcar_coexist(fmus, tmp_path):
     import fullcar.params  # noqa: F401  the host's copy, already in sys.modules
 
     src = tmp_path / "fmu_src"
-    shutil.copytree(build_fmu.FMU_SRC, src, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(build_fmu.FMU_SRC.slaves, src, ignore=shutil.ignore_patterns("__pycache__"))
     params = src / "fullcar" / "params.py"
     params.write_text(params.read_text().replace('ParamInfo("m", 1460.0', 'ParamInfo("m", 1600.0'))
     spec = next(s for s in build_fmu.FMUS if s.name == "VehiclePlant")

@@ -243,17 +243,25 @@ def test_malformed_override_is_refused(item, named):
 
 def test_passive_and_lqg_systems_differ_only_in_the_controller_fmu(fmus):
     """Source: the shipped systems' contract (DESIGN.md): passive vs active is a swap of the
-    controller FMU; connections, other components and every parameter stay the same."""
-    s = load_scenario("bump")
+    controller FMU; connections, other components and their parameters stay the same, and each
+    controller is sent only the parameters its model description declares."""
+    from harness.ssp import variables_of
+
+    s = load_scenario("paper")
     passive, lqg = system_for(s, "passive"), system_for(s, "lqg")
     assert passive.component("controller").fmu.name == "PassiveController.fmu"
     assert lqg.component("controller").fmu.name == "LqgController.fmu"
     assert passive.connections == lqg.connections
     assert [c.name for c in passive.components] == [c.name for c in lqg.components] == ["road", "plant", "controller"]
     for a, b in zip(passive.components, lqg.components):
-        assert a.parameters == b.parameters and a.step_multiple == b.step_multiple
+        assert a.step_multiple == b.step_multiple
         if a.name != "controller":
-            assert a.fmu == b.fmu
+            assert a.fmu == b.fmu and a.parameters == b.parameters
+    passive_declared = set(variables_of(passive.component("controller").fmu, "parameter"))
+    assert passive_declared == {"sample_period"}  # PassiveController has no design and no vehicle
+    assert passive.component("controller").parameters == {"sample_period": s.controller["sample_period"]}
+    assert lqg.component("controller").parameters["q1"] == s.controller["q1"]
+    assert lqg.component("controller").parameters["m"] == VehicleParams().m  # the design vehicle
     assert system_for(s, "active").component("controller").fmu == lqg.component("controller").fmu
     # a fresh copy each time: parameters of one system do not leak into the next
     passive.component("plant").parameters["m"] = 1.0
@@ -261,7 +269,7 @@ def test_passive_and_lqg_systems_differ_only_in_the_controller_fmu(fmus):
 
 
 def test_parameter_the_fmu_lacks_is_refused_when_the_file_is_read(tmp_path, fmus):
-    """Source: the FMU contract (fullcar.interface variable tables, which the modelDescriptions are
+    """Source: the FMU contract (fullcar.fmi.variables tables, which the modelDescriptions are
     written from): a key no FMU has is refused at load, naming the section, the key and the file."""
     path = _write(tmp_path, "stop_time = 0.2\n[plant]\nfoo = 1\n")
     with pytest.raises(ScenarioError, match=r"\[plant\] unknown parameter\(s\) foo") as info:
@@ -395,3 +403,19 @@ def test_invalid_vehicle_value_in_plant_section_is_refused_before_running():
     so `--set plant.m=-5` is refused as a scenario error naming the file and the value."""
     with pytest.raises(ScenarioError, match=r"m = -5.0 must be > 0"):
         from_data({"stop_time": 1.0, "plant": {"m": -5.0}}, "neg", "neg.toml")
+
+
+def test_a_controller_key_is_refused_only_if_no_controller_of_the_scenario_declares_it(tmp_path, fmus):
+    """Source: the specified behaviour (each FMU declares only its own parameters; a key no
+    controller of ``controllers`` declares is refused at load, one meant for another controller
+    of the scenario is sent only to that one)."""
+    with pytest.raises(ScenarioError, match=r"\[controller\] unknown parameter\(s\) q1 \(none of the controllers passive"):
+        load_scenario(_write(tmp_path, 'stop_time = 0.2\ncontrollers = ["passive"]\n[controller]\nq1 = 1.0\n'))
+    with pytest.raises(ScenarioError, match=r"unknown parameter\(s\) c_sky"):
+        load_scenario(_write(tmp_path, 'stop_time = 0.2\ncontrollers = ["lqg"]\n[controller]\nc_sky = 100.0\n'))
+    s = load_scenario(_write(tmp_path, 'stop_time = 0.2\ncontrollers = ["passive", "lqg"]\n[controller]\nq1 = 1.0\n'))
+    assert system_for(s, "lqg").component("controller").parameters["q1"] == 1.0
+    assert "q1" not in system_for(s, "passive").component("controller").parameters
+    sky = load_scenario(_write(tmp_path, 'stop_time = 0.2\ncontrollers = ["skyhook"]\n[controller]\nc_sky = 100.0\n'))
+    assert system_for(sky, "skyhook").component("controller").parameters == {
+        "c_sky": 100.0, "a": VehicleParams().a, "b": VehicleParams().b, "s": VehicleParams().s}

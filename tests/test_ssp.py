@@ -27,7 +27,6 @@ from harness.ssp import (
     read_ssd,
     read_ssp,
     shipped_system,
-    shipped_system_definition,
     write_shipped_systems,
     write_ssd,
 )
@@ -48,7 +47,7 @@ def fmu_dir(fmus):
 @pytest.fixture
 def typed_system(fmu_dir):
     """The active system with a parameter of each type and a non-default step multiple."""
-    system = shipped_system_definition("active", fmu_dir)
+    system = shipped_system("active", fmu_dir)
     for comp in system.components:
         comp.parameters.update(TYPED_PARAMETERS[comp.name])
     system.component("controller").step_multiple = 2
@@ -84,7 +83,7 @@ def test_round_trip_gives_an_equal_system(typed_system, tmp_path):
 def test_parameter_values_take_the_fmu_variables_type(fmu_dir, tmp_path):
     """Source of truth: the FMUs' modelDescriptions (m is Real, seed Integer, active Boolean).
     An int for a Real is written as ssv:Real (libcosim ignores a value of the wrong type)."""
-    system = shipped_system_definition("active", fmu_dir)
+    system = shipped_system("active", fmu_dir)
     system.component("plant").parameters["m"] = 1600
     system.component("road").parameters["seed"] = 3.0
     system.component("controller").parameters["active"] = 1
@@ -162,7 +161,7 @@ def test_units_are_written_only_with_a_base_unit(fmu_dir, tmp_path):
     """Source of truth: SSP 1.0 (a unit refers to ssd:Units, whose ssc:Unit needs a
     ssc:BaseUnit). Our FMUs name units without BaseUnit, so connectors get no unit; an FMU
     that defines them gets unit attributes and ssd:Units, which FMPy reads back."""
-    plain = write_ssd(shipped_system_definition("active", fmu_dir), tmp_path / "plain.ssd").read_text()
+    plain = write_ssd(shipped_system("active", fmu_dir), tmp_path / "plain.ssd").read_text()
     assert "unit=" not in plain and "ssd:Units" not in plain
 
     plant = _with_base_units(fmu_dir / "VehiclePlant.fmu", tmp_path / "VehiclePlant.fmu",
@@ -278,7 +277,7 @@ def test_libcosim_loads_runs_and_applies_our_parameter_bindings(fmu_dir, tmp_pat
     under the front wheels for t in [0.1, 0.2] s (peak 0.05 m at 0.15 s) and under the rear
     ones 2.8 m / 10 m/s = 0.28 s later. Run in a subprocess: a process that ran pythonfmu
     FMUs in both libcosim and FMPy has been seen to crash at exit."""
-    system = shipped_system_definition("active", fmu_dir)
+    system = shipped_system("active", fmu_dir)
     system.component("road").parameters.update(
         profile="bump", speed=10.0, bump_position=1.0, bump_length=1.0, bump_height=0.05, seed=7)
     system.component("plant").parameters["m"] = 1600  # int for a Real: written as ssv:Real
@@ -314,7 +313,7 @@ def test_libcosim_loads_runs_and_applies_our_parameter_bindings(fmu_dir, tmp_pat
 
 
 def test_shipped_files_are_up_to_date(fmu_dir, tmp_path):
-    """Source of truth: shipped_system_definition + the built FMUs. Regenerating gives the
+    """Source of truth: shipped_system (the systems built in code) + the built FMUs. Regenerating gives the
     committed harness/systems/*.ssd byte for byte (after an FMU interface change, run
     ``write_shipped_systems()``)."""
     for path in write_shipped_systems(tmp_path, fmu_dir):
@@ -347,7 +346,8 @@ def test_shipped_system_connections():
     assert {f"plant.{v} -> controller.{v}" for v in ("zr1", "zr2", "zr3", "zr4", "acc5", "v6", "v7")} <= conns
     assert {f"controller.u{i} -> plant.u{i}" for i in range(1, 5)} <= conns
     assert len(conns) == 15
-    assert shipped_system("active") == _resolved(shipped_system_definition("active"))
+    # the committed file, read back, is the system built in code (it is an export of it)
+    assert read_ssd(SYSTEMS_DIR / "active.ssd") == _resolved(shipped_system("active"))
     with pytest.raises(SystemStructureError, match="no shipped system 'semi'.*passive, active"):
         shipped_system("semi")
 
@@ -359,7 +359,7 @@ def test_shipped_system_connections():
 
 @pytest.fixture
 def good_ssd(fmu_dir, tmp_path):
-    system = shipped_system_definition("passive", fmu_dir)
+    system = shipped_system("passive", fmu_dir)
     system.component("road").parameters.update(profile="bump", seed=1)
     return write_ssd(system, tmp_path / "good.ssd")
 
@@ -490,7 +490,7 @@ def test_malformed_ssp_archives(tmp_path):
 ])
 def test_writing_an_inconsistent_system_raises(fmu_dir, tmp_path, change, message):
     """Source of truth: the FMUs' modelDescriptions; nothing is written on error."""
-    system = shipped_system_definition("passive", fmu_dir)
+    system = shipped_system("passive", fmu_dir)
     change(system)
     with pytest.raises(SystemStructureError, match=message):
         write_ssd(system, tmp_path / "x.ssd")
@@ -508,7 +508,7 @@ def test_every_problem_of_a_written_system_is_listed_at_once(fmu_dir, tmp_path):
     validate_system gives for the system (one set of rules). Nothing is written."""
     from harness.cosim import validate_system
 
-    system = shipped_system_definition("passive", fmu_dir)
+    system = shipped_system("passive", fmu_dir)
     system.component("road").step_multiple = 0
     system.component("plant").parameters.update(mass=1.0, m="heavy")
     system.connections.append(Connection("road", "z02", "plant", "z01"))

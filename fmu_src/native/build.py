@@ -84,8 +84,8 @@ class NativeSpec:
 
     name: str
     description: str
-    variables: str  # function of fullcar.interface
-    core: str  # class of fullcar.cores (its checks give the accepted ranges)
+    variables: str  # function of fullcar.fmi.variables
+    core: str  # class of fullcar.fmi.cores (its checks give the accepted ranges)
     sources: tuple[str, ...]  # model files in models/ (C and headers)
     derivatives: dict[str, str] = field(default_factory=dict)  # Model Exchange: derivative -> state
     generated: Callable[[DesignInputs], dict[str, str]] | None = None  # generated headers, by name
@@ -103,7 +103,7 @@ SPECS: dict[str, NativeSpec] = {s.name: s for s in (
     NativeSpec("LqgController", "Sampled LQG (LQR + Kalman filter) active suspension controller, designed at build "
                "time, native C", "controller_vars", "LqgCore", ("lqg_controller.c",) + _SAMPLED,
                generated=lqg_header, starts=designed_starts),
-    NativeSpec("PassiveController", "Passive suspension: zero actuator force, native C", "controller_vars",
+    NativeSpec("PassiveController", "Passive suspension: zero actuator force, native C", "passive_controller_vars",
                "PassiveCore", ("passive_controller.c",) + _SAMPLED),
     NativeSpec("RoadInput", "Road elevation under the four tires (zero, white noise, ISO 8608, bump, sine), native C",
                "road_vars", "RoadCore", ("road_input.c",), generated=road_tables, starts=road_starts),

@@ -237,6 +237,8 @@ class Master:
                 observer.start(info)
                 started.append(observer)
             self._step_loop(run, started)
+            # a signal during the last step found no further check in the loop: the run is not complete
+            run.check_interrupt()
         except BaseException as exc:
             failure = exc
             raise

@@ -48,7 +48,6 @@ import subprocess
 import sys
 import sysconfig
 import time as _time
-from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -300,10 +299,9 @@ def run_fmpy(fmu: Path, unzipped: Path, params: Mapping | None = None,
     library corrupts the heap at interpreter exit).
     """
     from fmpy import read_model_description
-    from fmpy.fmi1 import calloc, free
-    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-    from fmpy.logging import addLoggerProxy
+    from fmpy.fmi2 import FMU2Slave
+
+    from harness.cosim.fmi import fmi2_callbacks
 
     md = read_model_description(str(fmu))
     by_name = _variables(md)
@@ -311,14 +309,7 @@ def run_fmpy(fmu: Path, unzipped: Path, params: Mapping | None = None,
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fmpy")
     log: list[str] = []
 
-    def logger(component, name, status, category, message):
-        log.append(message.decode("utf-8", "replace"))
-
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(callbacks))
+    callbacks = fmi2_callbacks(logger=lambda status, category, message: log.append(message))
     slave.instantiate(callbacks=callbacks, loggingOn=True)
 
     def assign(name, value):
@@ -350,7 +341,6 @@ def run_fmpy(fmu: Path, unzipped: Path, params: Mapping | None = None,
         raise CHostError(f"FMPy run of {fmu.name} failed: {exc}; log: {log[-5:]}") from exc
     finally:
         slave.fmi2FreeInstance(slave.component)
-        slave.callbacks = (callbacks, logger)  # keep the ctypes callbacks alive
     times = start + np.arange(n + 1) * step
     return times, {name: rows[:, j] for j, name in enumerate(outputs)}
 

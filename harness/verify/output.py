@@ -16,14 +16,16 @@ import tempfile
 from pathlib import Path
 from typing import Iterable, Sequence
 
+from harness import paths
 from harness.errors import HarnessError
 
 __all__ = ["ARTIFACTS", "DOCS", "REPOSITORY", "OutputRequestError", "check_sections", "output_folder",
            "scrub_machine_paths"]
 
-REPOSITORY = Path(__file__).resolve().parents[2]
+# a regular install has no committed docs/ (output_folder refuses --write-docs there)
+REPOSITORY = paths.checkout_root() or paths.import_root()
 DOCS = REPOSITORY / "docs"
-ARTIFACTS = REPOSITORY / "artifacts"
+ARTIFACTS = paths.artifacts_dir()
 
 
 class OutputRequestError(HarnessError, ValueError):
@@ -64,7 +66,7 @@ def output_folder(kind: str, out: Path | None, write_docs: bool, reduced: Sequen
     Raises
     ------
     OutputRequestError
-        ``write_docs`` together with a reduced run or with ``out``.
+        ``write_docs`` together with a reduced run or with ``out``, or outside a checkout.
     """
     if write_docs:
         if reduced:
@@ -72,6 +74,9 @@ def output_folder(kind: str, out: Path | None, write_docs: bool, reduced: Sequen
                                      f"drop {' and '.join(reduced)} (or write elsewhere with --out)")
         if out is not None:
             raise OutputRequestError("--write-docs writes docs/; it cannot be combined with --out")
+        if paths.checkout_root() is None:
+            raise OutputRequestError("--write-docs rewrites the docs/ of a checkout; this is a regular install "
+                                     "(write elsewhere with --out)")
         return DOCS
     return Path(out) if out is not None else ARTIFACTS / kind
 

@@ -14,8 +14,8 @@ compared with ours one by one:
 Every peer runs in its own child process, ``python -m harness.verify.peer_runners.<tool>``
 (arguments in a JSON file, results back as ``.npy``): a process that ran pythonfmu FMUs in
 both libcosim and FMPy has crashed at exit, and unloading a pythonfmu library (FMPy's
-``freeInstance`` calls ``freeLibrary``) corrupts the heap at interpreter exit. The FMPy
-runners therefore set ``fmpy.fmi1._FMU.freeLibrary = lambda self: None`` before running. The container unloads
+``freeInstance`` unloads it) corrupts the heap at interpreter exit. The FMPy runners therefore
+call :func:`harness.cosim.fmi.keep_libraries_loaded` before running. The container unloads
 its embedded libraries itself; an exit status of 134 (SIGABRT) *after* the results were
 written and fsynced would be tolerated and reported (it has not occurred).
 

@@ -12,29 +12,19 @@ from ctypes import byref
 from pathlib import Path
 
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import calloc, free
-from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
-                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2EventInfo,
-                       fmi2FMUstate, fmi2Integer, fmi2Real, fmi2ValueReference)
+from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2Boolean, fmi2EventInfo, fmi2FMUstate, fmi2Integer, fmi2Real,
+                       fmi2ValueReference)
 from fmpy.fmi3 import (FMU3Model, FMU3Slave, fmi3Boolean, fmi3Byte, fmi3FMUState, fmi3Float64, fmi3Int32,
                        fmi3Int64, fmi3ValueReference)
-from fmpy.logging import addLoggerProxy
+
+from harness.cosim.fmi import fmi2_callbacks, keep_libraries_loaded
 
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
 
+keep_libraries_loaded()  # many instances share a library in a test process
 _EXTRACTED: dict[tuple, str] = {}
-# FMPy's FMI 2.0 logger proxy keeps one Python logger for the whole process: one dispatcher
-# routes each message to its instance's log by instance name (names are made unique).
-_LOGS: dict[str, list[str]] = {}
 _COUNT = itertools.count()
-
-
-def _dispatch(component, instance, status, category, message):
-    _LOGS.setdefault(instance.decode(), []).append(f"[{STATUS[status]}] {message.decode('utf-8', 'replace')}")
-
-
-_DISPATCH = fmi2CallbackLoggerTYPE(_dispatch)
 
 
 def extracted(path: Path) -> str:
@@ -59,20 +49,16 @@ class NativeInstance:
         self.version = 2 if self.md.fmiVersion == "2.0" else 3
         self.kind = kind
         name = f"{name}-{next(_COUNT)}"
-        self.log: list[str] = _LOGS.setdefault(name, [])
+        self.log: list[str] = []
         self.vars = {v.name: v for v in self.md.modelVariables}
         ident = (self.md.coSimulation or self.md.modelExchange).modelIdentifier
         cls = {(2, "CoSimulation"): FMU2Slave, (2, "ModelExchange"): FMU2Model,
                (3, "CoSimulation"): FMU3Slave, (3, "ModelExchange"): FMU3Model}[(self.version, kind)]
         self.fmu = cls(guid=token if token is not None else self.md.guid, unzipDirectory=extracted(path),
                        modelIdentifier=ident, instanceName=name)
-        self.fmu.freeLibrary = lambda: None  # many instances share the library in a test process
         if self.version == 2:
-            self._callbacks = fmi2CallbackFunctions()
-            self._callbacks.logger = _DISPATCH
-            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(byref(self._callbacks))
+            self._callbacks = fmi2_callbacks(
+                logger=lambda status, category, message: self.log.append(f"[{STATUS[status]}] {message}"))
             try:
                 self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
             except Exception:

@@ -3,7 +3,7 @@ all its variables (in a child process).
 
 Sources of truth: FMPy's validation; the specified behaviour of FMU state (a rollback replays bit
 for bit) and of refusals (DESIGN.md "Errors": Error naming the variable, nothing changed, no step
-until corrected); the accepted ranges of the Python FMUs (native.variables from fullcar.cores).
+until corrected); the accepted ranges of the Python FMUs (native.variables from fullcar.fmi.cores).
 """
 from __future__ import annotations
 

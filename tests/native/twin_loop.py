@@ -6,10 +6,13 @@ FMU steps. So any difference between the two recordings is a difference of the F
 """
 from __future__ import annotations
 
-import tomllib
-
 from dataclasses import dataclass, field
 from pathlib import Path
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 import numpy as np
 
@@ -110,8 +113,10 @@ def run_loop(plant, controller, scenario: Scenario, duration: float, road=None, 
     n = int(round(duration / h))
     profile = RoadProfile(RoadSettings(**scenario.road)) if road is None else None
     for unit, values in ((plant, {**scenario.plant, **(plant_values or {})}), (controller, scenario.controller)):
+        declared = set(unit.names("parameter"))  # as the harness does: a key for another controller is not sent
         for name, value in values.items():
-            unit.set(name, value)
+            if name in declared:
+                unit.set(name, value)
     if road is not None:
         for name, value in scenario.road.items():
             road.set(name, value)

@@ -29,9 +29,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE), str(HERE.parent), str(HERE.parents[1] / "fmu_src")]
 
-from fmpy.fmi1 import _FMU  # noqa: E402
+from harness.cosim.fmi import keep_libraries_loaded  # noqa: E402
 
-_FMU.freeLibrary = lambda self: None  # as the harness: never unload a pythonfmu library
+keep_libraries_loaded()  # as the harness: never unload a pythonfmu library
 
 import numpy as np  # noqa: E402
 

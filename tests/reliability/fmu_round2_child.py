@@ -27,9 +27,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE), str(HERE.parent), str(HERE.parents[1] / "fmu_src")]
 
-from fmpy.fmi1 import _FMU  # noqa: E402
+from harness.cosim.fmi import keep_libraries_loaded  # noqa: E402
 
-_FMU.freeLibrary = lambda self: None  # as the harness: never unload a pythonfmu library
+keep_libraries_loaded()  # as the harness: never unload a pythonfmu library
 
 from rel_helpers import errors, inputs_of, open_once  # noqa: E402
 
@@ -271,19 +271,9 @@ def instantiate(path: str, unzipdir: str, resource_location: str | None, guid: s
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName="raw")
     log: list[str] = []
-    from fmpy.fmi1 import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                           fmi2CallbackLoggerTYPE)
-    from fmpy.logging import addLoggerProxy
+    from harness.cosim.fmi import fmi2_callbacks
 
-    def logger(component, name, status, category, message):
-        log.append(f"[{STATUS[status]}] {message.decode('utf-8', 'replace')}")
-
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(callbacks))
+    callbacks = fmi2_callbacks(logger=lambda status, category, message: log.append(f"[{STATUS[status]}] {message}"))
     fmu.callbacks = callbacks
     print("INSTANTIATING", flush=True)
     component = fmu.fmi2Instantiate(b"raw", fmu_type, (md.guid if guid is None else guid).encode(),

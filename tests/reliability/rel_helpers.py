@@ -30,7 +30,7 @@ CHILD_PATH = os.pathsep.join(str(p) for p in (ROOT, ROOT / "fmu_src", TESTS, HER
 
 # Prepended to every child script: keep FMU libraries loaded as the harness and
 # tests/conftest.py do (unloading a pythonfmu library corrupts the heap at exit).
-KEEP_LIBRARIES = "from fmpy.fmi1 import _FMU\n_FMU.freeLibrary = lambda self: None\n"
+KEEP_LIBRARIES = "from harness.cosim.fmi import keep_libraries_loaded\nkeep_libraries_loaded()\n"
 
 
 @dataclass(frozen=True)

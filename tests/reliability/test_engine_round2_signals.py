@@ -51,8 +51,9 @@ HANDLER = "signal.signal({signum}, previous)"
 IGNORED = "previous = signal.SIG_IGN\nsignal.signal({signum}, previous)"
 
 
-def script(fmu: Path, when: float, signum: int, setup: str = HANDLER) -> str:
-    return RUN_SCRIPT.format(fmu=str(fmu), when=when, signum=signum, setup=setup.format(signum=signum))
+def script(fmu: Path, when: float, signum: int, setup: str = HANDLER, stop: float = 1.0) -> str:
+    return RUN_SCRIPT.format(fmu=str(fmu), when=when, signum=signum, setup=setup.format(signum=signum),
+                             stop=stop)
 
 
 def _unpacked_under(folder: Path) -> list[str]:
@@ -73,7 +74,7 @@ def previous(signum, frame):
 
 system = System("signalled", [Component("x", {fmu!r}, {{"signal_time": {when}, "signal_number": {signum}}})])
 recorder = Recorder(["x.y"])
-master = Master(system, RunSettings(stop_time=1.0, step=0.125), observers=[recorder])
+master = Master(system, RunSettings(stop_time={stop}, step=0.125), observers=[recorder])
 outcome = {{"raised": None}}
 try:
     master.run()
@@ -110,16 +111,20 @@ def test_signal_during_a_run_ends_it_between_steps_with_its_number(signaller, tm
     assert result["extracted"] and not any(Path(d).is_relative_to(tmp_path / "tmp") for d in result["extracted"])
 
 
-def test_signal_in_the_last_step_goes_to_the_handler_it_was_meant_for(signaller, tmp_path):
-    """A SIGTERM during the last step (from t = 0.875) comes after the last check: the run completes
-    (all 9 rows) and, once the handler the run replaced is back, the signal is raised again for it:
-    it is called once with SIGTERM, so the signal is neither lost nor turned into a failure."""
-    signum = int(signal.SIGTERM)
-    code, result, err = _run_child(script(signaller, 0.875, signum), tmp_path)
+@pytest.mark.parametrize("stop, name", [(1.0, "SIGTERM"), (1.0, "SIGHUP"), (0.125, "SIGINT")])
+def test_signal_in_the_last_step_is_not_lost(signaller, tmp_path, stop, name):
+    """A signal during the last step (from t = stop - 0.125; with stop = 0.125 the only step) comes
+    after the loop's last check: the run must still end with RunInterrupted(signum), status
+    "interrupted", every row recorded (the last step completed) but the Recorder not complete, and
+    the previous handler back and not called. Before: the run was reported "completed"."""
+    signum = int(SIGNALS[name])
+    code, result, err = _run_child(script(signaller, stop - 0.125, signum, stop=stop), tmp_path)
     assert code == 0, err[-2000:]
-    assert result["raised"] is None and result["status"] == "completed", result
-    assert result["rows"] == 9 and result["last"] == 1.0 and result["complete"] is True
-    assert result["restored"] and result["hits"] == [signum]
+    n = round(stop / 0.125)
+    assert result["raised"] == "RunInterrupted" and result["signum"] == signum, result
+    assert result["status"] == "interrupted" and result["steps"] == n
+    assert result["rows"] == n + 1 and result["last"] == stop and result["complete"] is False
+    assert result["restored"] and result["hits"] == []
 
 
 def test_an_ignored_signal_stays_ignored(signaller, tmp_path):

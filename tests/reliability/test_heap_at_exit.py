@@ -4,10 +4,10 @@ Recorded, in child processes, for four ways of loading the FMUs (each child runs
 plant ten times, 10 ms each, then exits normally):
 
 * ``fmpy-default``: ``fmpy.simulate_fmu`` as it is: every call extracts the FMU again (another copy
-  of the pythonfmu library is loaded) and unloads that copy at the end (freeInstance -> freeLibrary);
-* ``keep-loaded``: the same with freeLibrary disabled (tests/conftest.py's workaround): every call
-  still loads another copy, and all copies stay loaded;
-* ``one-copy``: freeLibrary disabled and every call on one extraction per FMU (one copy each);
+  of the pythonfmu library is loaded) and unloads that copy at the end (in freeInstance);
+* ``keep-loaded``: the same with unloading disabled (``keep_libraries_loaded``, as tests/conftest.py
+  does): every call still loads another copy, and all copies stay loaded;
+* ``one-copy``: unloading disabled and every call on one extraction per FMU (one copy each);
 * ``harness``: the master (one extraction per FMU file version, never unloaded).
 
 glibc reports the corruption as "corrupted double-linked list" and aborts (SIGABRT, exit code 134).

@@ -92,7 +92,7 @@ def test_two_processes_at_once_give_identical_results(fmus, tmp_path):
 def changed_tree(tmp_path_factory) -> Path:
     """A copy of fmu_src with the body mass default changed to 1600 kg (an "older build" of the plant)."""
     src = tmp_path_factory.mktemp("changed") / "fmu_src"
-    shutil.copytree(build_fmu.FMU_SRC, src, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(build_fmu.FMU_SRC.slaves, src, ignore=shutil.ignore_patterns("__pycache__"))
     params = src / "fullcar" / "params.py"
     text = params.read_text()
     assert 'ParamInfo("m", 1460.0' in text

@@ -17,6 +17,8 @@ from ..plant import PlantSettings
 from ..road import RoadSettings
 from ..skyhook import SKYHOOK_INPUTS, SkyhookSettings
 
+SKYHOOK_GEOMETRY = ("a", "b", "s")  # the vehicle parameters of the skyhook lever arms (skyhook.lever_arms)
+
 ALL_INPUTS = "*"  # marker: the output depends on every input
 
 
@@ -141,19 +143,11 @@ def _controller_outputs() -> list[Var]:
     return outputs
 
 
-def _design_params(name_of_design: str, unused: tuple[str, ...] = ()) -> list[Var]:
-    """The LqgSettings fields as parameters; ``unused`` ones are accepted but do nothing."""
-    params = []
-    for f in fields(LqgSettings):
-        text = _SETTING_META[f.name][1]
-        if f.name in unused:
-            text = (f"not used by {name_of_design} (accepted so that systems and scenarios written "
-                    f"for LqgController run unchanged): {text}")
-        else:
-            text = f"{name_of_design}: {text}"
-        params.append(Var(f.name, "parameter", start=f.default, unit=_SETTING_META[f.name][0] or None,
-                          description=text, min=0.0))
-    return params
+def _design_params(name_of_design: str, names: tuple[str, ...] | None = None) -> list[Var]:
+    """The LqgSettings fields ``names`` (default: all) as parameters of ``name_of_design``."""
+    return [Var(f.name, "parameter", start=f.default, unit=_SETTING_META[f.name][0] or None,
+                description=f"{name_of_design}: {_SETTING_META[f.name][1]}", min=0.0)
+            for f in fields(LqgSettings) if names is None or f.name in names]
 
 
 def _active_param() -> Var:
@@ -161,12 +155,22 @@ def _active_param() -> Var:
                description="control on (true) or zero force (false); may change during the run")
 
 
+def _sensor_inputs() -> list[Var]:
+    return [Var(n, "input", start=0.0, unit=u, description=f"sensor: plant output {n}")
+            for n, u in zip(SENSOR_NAMES, ("m",) * 4 + ("m/s2", "rad/s", "rad/s"))]
+
+
 def controller_vars(name_of_design: str = "LQG") -> list[Var]:
-    """Variables of LqgController and PassiveController (identical, so either swaps in)."""
-    inputs = [Var(n, "input", start=0.0, unit=u, description=f"sensor: plant output {n}")
-              for n, u in zip(SENSOR_NAMES, ("m",) * 4 + ("m/s2", "rad/s", "rad/s"))]
-    return inputs + _controller_outputs() + _design_params(name_of_design) + vehicle_parameter_vars() + [
-        _active_param()]
+    """Variables of LqgController: the sensors in, u out, the design parameters, the design
+    model's vehicle and the ``active`` switch."""
+    return _sensor_inputs() + _controller_outputs() + _design_params(name_of_design) + \
+        vehicle_parameter_vars() + [_active_param()]
+
+
+def passive_controller_vars() -> list[Var]:
+    """Variables of PassiveController: LqgController's sensors and outputs (so it swaps into the
+    same system) and the one parameter it uses, the period of its sample clock."""
+    return _sensor_inputs() + _controller_outputs() + _design_params("PassiveController", ("sample_period",))
 
 
 _NOISE_SETTINGS = ("noise_zr", "noise_acc", "noise_rate")
@@ -183,10 +187,12 @@ def lqr_controller_vars() -> list[Var]:
     """Variables of LqrController: the 14 plant states and the road under the wheels in, u out.
 
     Inputs z1..z7, v1..v7 (plant outputs) and z01..z04 (RoadInput outputs): the full state of
-    the design model (vehicle and road), see ``lqr_controller.py``.
+    the design model (vehicle and road), see ``lqr_controller.py``. Parameters: the LQG's design
+    parameters but the sensor noises (a full-state law has no estimator), the vehicle, ``active``.
     """
     inputs = _measured(STATE_NAMES, "plant") + _measured(ROAD_INPUTS, "road")
-    return inputs + _controller_outputs() + _design_params("LQR", unused=_NOISE_SETTINGS) + \
+    design = tuple(f.name for f in fields(LqgSettings) if f.name not in _NOISE_SETTINGS)
+    return inputs + _controller_outputs() + _design_params("LQR", design) + \
         vehicle_parameter_vars() + [_active_param()]
 
 
@@ -209,8 +215,8 @@ _SKYHOOK_META: dict[str, tuple[Optional[str], str]] = {
 def skyhook_controller_vars() -> list[Var]:
     """Variables of SkyhookController: velocities and deflection rates in, u out.
 
-    Besides its own parameters it accepts LqgController's (the design ones unused), so it
-    swaps into any system or scenario written for LqgController.
+    Parameters: its own (c_sky, c_ground, mode, c_max, u_max, sample_period), the vehicle
+    geometry its lever arms come from (a, b, s) and ``active``.
     """
     inputs = _measured(SKYHOOK_INPUTS, "plant")
     own = []
@@ -220,10 +226,9 @@ def skyhook_controller_vars() -> list[Var]:
             kind = "String" if isinstance(f.default, str) else "Real"
             own.append(Var(f.name, "parameter", type=kind, start=f.default, unit=unit,
                            description=f"skyhook: {text}", min=0.0 if kind == "Real" else None))
-    shared = ("u_max", "sample_period")
-    unused = tuple(f.name for f in fields(LqgSettings) if f.name not in shared)
-    return inputs + _controller_outputs() + own + _design_params("skyhook", unused=unused) + \
-        vehicle_parameter_vars() + [_active_param()]
+    shared = _design_params("skyhook", ("u_max", "sample_period"))
+    geometry = [v for v in vehicle_parameter_vars() if v.name in SKYHOOK_GEOMETRY]
+    return inputs + _controller_outputs() + own + shared + geometry + [_active_param()]
 
 
 _ROAD_META: dict[str, tuple[Optional[str], str]] = {

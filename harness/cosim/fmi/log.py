@@ -5,14 +5,20 @@ which its :class:`FmuLog` is registered for as long as it lives; the one C callb
 FMI version finds the sink by that number. FMI 2.0 messages pass FMPy's native logger proxy,
 which formats printf-style messages (ctypes cannot pass varargs on); FMI 3.0 messages are
 plain strings.
+
+The proxy keeps one Python logger for the whole process (the last one given to it), so every
+FMI 2.0 instance of the process, ours or not, gets the one dispatching logger: a caller that
+wants an instance's messages elsewhere passes a ``logger`` to :func:`fmi2_callbacks`, which is
+dispatched to by environment number like an FmuLog.
 """
 from __future__ import annotations
 
 import itertools
 import logging
+import weakref
 from collections import deque
 from ctypes import byref
-from typing import Any, Callable
+from typing import Callable
 
 from fmpy import calloc, free
 from fmpy.fmi2 import (
@@ -29,6 +35,8 @@ _log = logging.getLogger("harness.master")
 
 _LEVEL_OF_STATUS = (logging.INFO, logging.WARNING, logging.WARNING, logging.ERROR, logging.ERROR, logging.DEBUG)
 _log_sinks: dict[int, "FmuLog"] = {}
+# Loggers given to fmi2_callbacks, each alive as long as the callback structure that holds it.
+_caller_sinks: "weakref.WeakValueDictionary[int, _CallerSink]" = weakref.WeakValueDictionary()
 _next_environment = itertools.count(1)
 
 
@@ -67,6 +75,13 @@ class FmuLog:
         return lines
 
 
+class _CallerSink:
+    """A caller's ``logger(status, category, message)`` in the place of an FmuLog."""
+
+    def __init__(self, logger: Callable[[int, str | None, str], None]) -> None:
+        self.emit = logger
+
+
 def new_environment() -> int:
     """A number no other instance of this process has."""
     return next(_next_environment)
@@ -89,6 +104,8 @@ def _dispatch(environment, instance_name, status, category, message) -> None:
         cat = category.decode("utf-8", "replace") if category else None
         sink = _log_sinks.get(environment or 0)
         if sink is None:
+            sink = _caller_sinks.get(environment or 0)
+        if sink is None:
             name = instance_name.decode("utf-8", "replace") if instance_name else "unknown"
             sink = FmuLog(name)
         sink.emit(int(status), cat, text)
@@ -109,15 +126,19 @@ FMI3_LOGGER = fmi3LogMessageCallback(_dispatch3)
 unconditionally, a NULL one is a segmentation fault at the first message)."""
 
 
-def fmi2_callbacks(environment: int = 0, logger: Any = None) -> fmi2CallbackFunctions:
+def fmi2_callbacks(environment: int = 0,
+                   logger: Callable[[int, str | None, str], None] | None = None) -> fmi2CallbackFunctions:
     """The ``fmi2CallbackFunctions`` an FMI 2.0 instance is given: logger, calloc/free, environment.
 
     Parameters
     ----------
     environment : int
         ``componentEnvironment``: the key of the instance's :class:`FmuLog` sink.
-    logger : fmi2CallbackLoggerTYPE, optional
-        Another logger than the dispatching one (keep it referenced as long as the instance lives).
+    logger : callable, optional
+        ``logger(status, category, message)`` (an int and decoded text, ``category`` None when
+        empty) receives the instance's messages instead of a registered sink; the instance then
+        gets an environment number of its own and ``environment`` is not used. It is kept as long
+        as the returned structure; an exception it raises is dropped (never crosses into C).
 
     Returns
     -------
@@ -128,9 +149,14 @@ def fmi2_callbacks(environment: int = 0, logger: Any = None) -> fmi2CallbackFunc
     Examples
     --------
     >>> fmu.instantiate(callbacks=fmi2_callbacks())   # doctest: +SKIP
+    >>> lines = []
+    >>> fmu.instantiate(callbacks=fmi2_callbacks(logger=lambda s, c, m: lines.append(m)))  # doctest: +SKIP
     """
     cb = fmi2CallbackFunctions()
-    cb.logger = _FMI2_LOGGER if logger is None else logger
+    if logger is not None:
+        environment = new_environment()
+        cb.caller_sink = _caller_sinks[environment] = _CallerSink(logger)
+    cb.logger = _FMI2_LOGGER
     cb.allocateMemory = _ALLOCATE
     cb.freeMemory = _FREE
     cb.componentEnvironment = environment

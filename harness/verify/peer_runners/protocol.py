@@ -20,11 +20,13 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ... import paths
+from ...cosim.fmi import keep_libraries_loaded  # noqa: F401 - the runners call it from here
 from ..tool_temp import plain_process_temp, tool_env, tool_temp_dir
 
 # The folder that holds the ``harness`` package: put on the child's PYTHONPATH so that
 # ``python -m harness...`` works from a plain checkout too.
-PACKAGE_ROOT = Path(__file__).resolve().parents[3]
+PACKAGE_ROOT = paths.import_root()
 
 
 @dataclass
@@ -34,14 +36,6 @@ class RunnerResult:
     data: np.ndarray | None
     timings: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
-
-
-def keep_libraries_loaded() -> None:
-    """Never let FMPy unload an FMU library: unloading a pythonfmu library corrupts the heap
-    at interpreter exit."""
-    from fmpy.fmi1 import _FMU
-
-    _FMU.freeLibrary = lambda self: None
 
 
 def fmi2_phase_marks() -> dict[str, float]:

@@ -1,5 +1,5 @@
-"""What every controller core shares (its measured inputs, the sample clock, LqgController's
-parameters), the outputs of runtime-backed controllers, and PassiveController."""
+"""What every controller core shares (its measured inputs, the sample clock), LqgController's
+parameters, the outputs of runtime-backed controllers, and PassiveController."""
 from __future__ import annotations
 
 import math
@@ -11,7 +11,7 @@ from ...assembly import settings_from_parameters
 from ...lqg_settings import SENSOR_NAMES, LqgSettings
 from ...params import VehicleParams
 from ..fmu_state import StateRefused, count
-from ..variables import controller_vars
+from ..variables import controller_vars, passive_controller_vars
 from .base import Core, slice_store
 
 
@@ -89,8 +89,9 @@ class SampledControllerCore(Core):
 
 
 class ControllerCore(SampledControllerCore):
-    """LqgController's parameters (validated as LqgSettings) and the vehicle; its variables and
-    sensors are those of LqgController and PassiveController, which other controllers replace."""
+    """A design's parameters (the LqgSettings fields it declares, validated as LqgSettings), the
+    design model's vehicle and ``active``; variables and sensors of LqgController unless a
+    subclass declares its own."""
 
     variables = controller_vars()
     input_names = SENSOR_NAMES
@@ -126,8 +127,15 @@ class RuntimeOutputs:
         return self.runtime.u.tolist() + [self.runtime.saturated_samples]  # u1..u4, saturated_samples
 
 
-class PassiveCore(ControllerCore):
-    """Zero actuator force. Accepts (and validates) the LQG parameters so it swaps in unchanged."""
+class PassiveCore(SampledControllerCore):
+    """Zero actuator force; keeps the sample clock so its FMU state matches a controller's."""
+
+    variables = passive_controller_vars()
+    input_names = SENSOR_NAMES
+
+    def check(self) -> None:
+        # sample_period is an LqgSettings field: validated by the same rule as LqgController's
+        settings_from_parameters(self.parameters(), LqgSettings)
 
     def build(self) -> None:
         pass
