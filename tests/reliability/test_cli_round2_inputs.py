@@ -91,7 +91,8 @@ FILE_CASES = {
     "plant-mass-inf": (OK + "[plant]\nm = 1e400\n", ["[plant] m"]),
     "plant-max-substep-negative": (OK + "[plant]\nmax_substep = -1.0\n", ["max_substep = -1.0"]),
     "plant-linear-int": (OK + "[plant]\nlinear = 3\n", ["linear = 3"]),
-    "controller-q1-string": (OK + "[controller]\nq1 = 'much'\n", ["q1 = 'much'"]),
+    # q1 belongs to the LQG controller (the passive one declares no weights)
+    "controller-q1-string": (OK.replace('"passive"', '"lqg"') + "[controller]\nq1 = 'much'\n", ["q1 = 'much'"]),
     "controller-sample-period-400-digits": (OK + f"[controller]\nsample_period = {BIG}\n", ["sample_period"]),
     "record-empty": (_body(record="[]"), ["record = []"]),
     "record-unknown-variable": (_body(record="['plant.z9']"), ["plant.z9"]),
@@ -142,7 +143,8 @@ SET_CASES = {
     "seed-beyond-int32": (["road.seed=4294967301"], ["seed = 4294967301"]),
     "profile-unknown": (["road.profile=cobbles"], ["profile", "cobbles"]),
     "max-substep-negative": (["plant.max_substep=-1"], ["'plant'", "'max_substep'", "max_substep = -1.0"]),
-    "q1-string": (["controller.q1=much"], ["q1 = 'much'"]),
+    # the run's only controller (passive) declares no q1: refused as unknown, naming it
+    "q1-for-passive": (["controller.q1=much"], ["q1", "passive"]),
     "vehicle-mass-negative": (["vehicle.m=-5"], ["m = -5"]),
     "max-steps-zero": (["max_steps=0"], ["max_steps"]),
 }
