@@ -77,12 +77,14 @@ def _controller_parameters(settings: LqgSettings) -> dict:
 def cosimulate(controller: str, stop_time: float, record: list[str], road: dict = KALMAN_ROAD) -> np.ndarray:
     """Linear plant + ``controller`` + road through our master (Gauss-Seidel, h = Ts = 1 ms); the recording."""
     from harness.run import run_controller
-    from harness.scenario import from_data
+    from harness.scenario import controller_parameter_names, from_data
 
     scenario = from_data({
         "description": "Kalman filter consistency", "controllers": [controller], "stop_time": stop_time,
         "step": STEP, "road": dict(road), "plant": {"linear": True},
-        "controller": _controller_parameters(design_settings(road)), "record": record,
+        # each controller FMU declares only what it uses (the passive one: sample_period)
+        "controller": {k: v for k, v in _controller_parameters(design_settings(road)).items()
+                       if k in controller_parameter_names(controller)}, "record": record,
     }, f"kalman-{controller}")
     return run_controller(scenario, controller).data
 

@@ -69,7 +69,7 @@ def test_controller_twin_open_loop(native_fmus, fmus, version, name, settings):
     for k in range(1500):
         y = [rng.normal(0.0, 0.03 if n.startswith("z") else 0.5) for n in inputs]
         for unit in (native, twin):
-            if k in (400, 900):
+            if k in (400, 900) and name != "PassiveController":  # the passive FMU has no `active`
                 unit.set("active", k == 900)
             unit.set_reals(inputs, y)
             unit.step(k * h, h)

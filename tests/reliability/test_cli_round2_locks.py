@@ -89,7 +89,13 @@ def test_second_sweep_on_one_csv_is_refused_while_the_first_runs(fmus, tmp_path)
     first = _start("sweep", str(sweep), "--workers", "1", "--out", str(out))
     try:
         _wait_for(lambda: _holds(lock, first.pid), first)
-        second = _run("sweep", str(sweep), "--workers", "1", "--out", str(out), "--resume")
+        # held still while the second tries, so that a slow start of the second cannot let the
+        # first finish first (a stopped process keeps its flock)
+        os.kill(first.pid, signal.SIGSTOP)
+        try:
+            second = _run("sweep", str(sweep), "--workers", "1", "--out", str(out), "--resume")
+        finally:
+            os.kill(first.pid, signal.SIGCONT)
         assert first.poll() is None, "the first sweep ended before the second one tried"
         assert second.returncode == 1, second.stdout + second.stderr
         message = [line for line in second.stderr.splitlines() if line.startswith("fullcar:")]
@@ -143,15 +149,16 @@ def test_the_flock_tool_holds_the_same_lock(fmus, tmp_path):
     sweep = write_scenario(tmp_path / "sweep.toml", SWEEP.replace("0.01, 0.02, 0.03, 0.04, 0.05, 0.06", "0.01"))
     out = tmp_path / "rows.csv"
     lock = Path(str(out) + ".lock")
-    holder = subprocess.Popen(["flock", "-n", str(lock), "-c", "echo held; sleep 120"], stdout=subprocess.PIPE,
-                              text=True)
+    # its own process group: the shell and its sleep hold the lock (and stdout) together
+    holder = subprocess.Popen(["flock", "-n", str(lock), "-c", "echo held; exec sleep 120"], stdout=subprocess.PIPE,
+                              text=True, start_new_session=True)
     try:
         assert holder.stdout.readline().strip() == "held"
         refused = _run("sweep", str(sweep), "--workers", "1", "--out", str(out))
         assert refused.returncode == 1 and str(lock) in refused.stderr, refused.stderr
         assert not out.exists()
     finally:
-        holder.kill()
+        os.killpg(holder.pid, signal.SIGKILL)
         holder.communicate()
     done = _run("sweep", str(sweep), "--workers", "1", "--out", str(out))
     assert done.returncode == 0, done.stderr
