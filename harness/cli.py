@@ -1,10 +1,15 @@
 """The ``fullcar`` command line (also ``python -m harness``).
 
-    fullcar build                        build and validate the FMUs
+    fullcar build [--native [--scenario NAME] [--set key=value ...]]   build and validate the FMUs
     fullcar list                         shipped scenarios
-    fullcar run SCENARIO [--controller passive|lqg] [--set key=value ...] [--out DIR [--force]]
-    fullcar compare SCENARIO [--controllers passive,lqg] [--set key=value ...] [--out DIR [--force]]
-    fullcar export-ssp [--system active|passive] [--scenario NAME] [-o FILE]
+    fullcar run SCENARIO [--controller passive|lqg] [--set key=value ...] [--fmus SET] [--out DIR [--force]]
+    fullcar compare SCENARIO [--controllers passive,lqg] [--set key=value ...] [--fmus SET] [--out DIR [--force]]
+    fullcar export-ssp [--system active|passive] [--scenario NAME] [--native] [-o FILE]
+
+``--fmus`` picks the FMU set of a run: ``pythonfmu`` (default), ``native`` (FMI 2.0) or
+``native3`` (FMI 3.0), built by ``fullcar build --native``; a scenario may name it (``fmus =``).
+The native controllers carry their design: ``build --native --scenario S --set ...`` designs
+them for that scenario, and a run asking other design values is refused, naming that command.
     fullcar sweep SWEEP [--workers N | --scheduler tcp://host:port] [--out CSV] [--resume]
     fullcar weights [--body-acc A --travel Z --tire T --force F]   q1..q4 from allowed RMS values
     fullcar verify [--only S,S] [--quick] [--out DIR | --write-docs]   artifacts/verify/verification.md
@@ -30,6 +35,7 @@ import traceback
 from pathlib import Path
 
 from . import paths
+from .fmu_sets import FMU_SETS
 from .errors import HarnessError
 
 
@@ -37,15 +43,24 @@ _ALLOW_LONG = "max_steps=inf"
 
 
 def _scenario(args):
+    from dataclasses import replace
+
     from .scenario import load_scenario
 
-    return load_scenario(args.scenario, ([_ALLOW_LONG] if args.allow_long else []) + list(args.set))
+    scenario = load_scenario(args.scenario, ([_ALLOW_LONG] if args.allow_long else []) + list(args.set))
+    fmus = getattr(args, "fmus", None)
+    return replace(scenario, fmus=fmus) if fmus else scenario
 
 
 def cmd_build(args) -> int:
     from .run import ensure_fmus
+    from .scenario import load_scenario
 
-    ensure_fmus(quiet=False)
+    if not args.native and (args.scenario or args.set):
+        print("fullcar: error: build --scenario/--set design the native controllers: add --native", file=sys.stderr)
+        return 2
+    scenario = load_scenario(args.scenario or "paper", list(args.set)) if args.native else None
+    ensure_fmus(quiet=False, native=args.native, scenario=scenario)
     return 0
 
 
@@ -94,13 +109,16 @@ def cmd_export_ssp(args) -> int:
     from .scenario import load_scenario
     from .ssp import export_ssp, shipped_system
 
+    from .fmu_sets import require_set
+
     ensure_fmus()
+    fmus = "native" if args.native else "pythonfmu"
     if args.scenario:
         scenario = load_scenario(args.scenario)
-        system = system_for(scenario, "passive" if args.system == "passive" else "lqg")
+        system = system_for(scenario, "passive" if args.system == "passive" else "lqg", fmus)
         system.name = args.system
     else:
-        system = shipped_system(args.system)
+        system = shipped_system(args.system, require_set(fmus))
     out = Path(args.output) if args.output else paths.artifacts_dir() / f"{args.system}.ssp"
     out.parent.mkdir(parents=True, exist_ok=True)
     print(export_ssp(system, out))
@@ -178,7 +196,13 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fullcar", description="Full-vehicle suspension co-simulation.")
     p.add_argument("--debug", action="store_true", help="show tracebacks and debug logging")
     sub = p.add_subparsers(dest="command", required=True)
-    sub.add_parser("build", help="build and validate the FMUs").set_defaults(func=cmd_build)
+    bd = sub.add_parser("build", help="build and validate the FMUs")
+    bd.add_argument("--native", action="store_true",
+                    help="also build the native (C) set, FMI 2.0 and 3.0, into artifacts/fmus/native2/, native3/")
+    bd.add_argument("--scenario", help="design the native controllers for this scenario (default: paper)")
+    bd.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a value of that scenario, e.g. controller.q1=1")
+    bd.set_defaults(func=cmd_build)
     sub.add_parser("list", help="list the shipped scenarios").set_defaults(func=cmd_list)
     for name, func, text in (("run", cmd_run, "run a scenario with one controller"),
                              ("compare", cmd_compare, "run a scenario with several controllers and report")):
@@ -190,6 +214,8 @@ def parser() -> argparse.ArgumentParser:
             s.add_argument("--controllers", help="comma-separated, first is the baseline (default: the scenario's)")
         s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a scenario value, e.g. road.speed=25 or controller.q1=1")
+        s.add_argument("--fmus", choices=FMU_SETS, help="FMU set: pythonfmu (default), native (FMI 2.0) or "
+                                                     "native3 (FMI 3.0); default: the scenario's")
         s.add_argument("--out", type=Path, help="output folder (default artifacts/runs/<scenario>-<time>/)")
         s.add_argument("--force", action="store_true",
                        help="replace the run an --out folder holds (its files, as its MANIFEST lists them)")
@@ -198,6 +224,7 @@ def parser() -> argparse.ArgumentParser:
     e = sub.add_parser("export-ssp", help="write a self-contained .ssp with the FMUs inside")
     e.add_argument("--system", choices=["active", "passive"], default="active")
     e.add_argument("--scenario", help="bind this scenario's parameters into the system")
+    e.add_argument("--native", action="store_true", help="the native FMI 2.0 FMUs (fullcar build --native)")
     e.add_argument("-o", "--output", help="output file (default artifacts/<system>.ssp)")
     e.set_defaults(func=cmd_export_ssp)
     w = sub.add_parser("sweep", help="run a sweep of scenarios on Dask (results CSV, resumable)")

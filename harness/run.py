@@ -24,6 +24,7 @@ from typing import Iterator, Sequence
 import numpy as np
 
 from .errors import ScenarioError, SystemStructureError
+from .fmu_sets import check_native_design, require_set
 from .master import Master, RunSummary
 from .metrics import ride_metrics
 from .observers import ProgressObserver, Recorder
@@ -39,7 +40,8 @@ REPORT_VARIABLES: tuple[str, ...] = (
     tuple(f"plant.z{i}" for i in range(1, 8)) + ("plant.acc5",) + tuple(f"plant.Ft{i}" for i in range(1, 5)))
 """What a compare's figures and report need recorded: the seven DOFs (Figures 4-10), the body
 heave acceleration (its PSD and the comfort axis) and the tire forces (the road-holding axis)."""
-_RECORDABLE = ("Real", "Integer", "Boolean")
+# what a recorder stores: the scalar numbers and booleans of either FMI version (not Strings)
+_RECORDABLE = "Real, Integer, Enumeration and Boolean (FMI 3.0: Float64 ... UInt64, Enumeration, Boolean)"
 
 
 @dataclass(frozen=True)
@@ -52,20 +54,30 @@ class RunOutcome:
     summary: RunSummary
 
 
-def ensure_fmus(quiet: bool = True) -> list[Path]:
-    """Build the FMUs into artifacts/fmus/ if they are missing or out of date."""
+def ensure_fmus(quiet: bool = True, native: bool = False, scenario: Scenario | None = None) -> list[Path]:
+    """Build the FMUs into artifacts/fmus/ if they are missing or out of date; with ``native``
+    also the native set, FMI 2.0 and 3.0, into artifacts/fmus/native2/ and native3/, its
+    controllers designed for ``scenario`` (default: the paper's vehicle and Table 3)."""
     import build_fmu
 
     paths = build_fmu.build_all()
+    if native:
+        from .fmu_sets import build_native_set
+
+        paths += build_native_set(scenario)
     if not quiet:
         for p in paths:
             print(f"{p}: 0 validation problems")
     return paths
 
 
-def system_for(scenario: Scenario, controller: str) -> System:
+def system_for(scenario: Scenario, controller: str, fmus: str | None = None) -> System:
     """The vehicle system (:func:`~harness.ssp.vehicle_system`) with ``controller``'s FMU and
-    the scenario's parameters.
+    the scenario's parameters, from the FMU set ``fmus`` (default: the scenario's,
+    :data:`~harness.fmu_sets.FMU_SETS`).
+
+    A native controller designed for other values than the scenario's is refused here
+    (:func:`~harness.fmu_sets.check_native_design`), before anything runs.
 
     The controller is given only the parameters its FMU declares among those of any
     controller: a ``[controller]`` key meant for another of the scenario's controllers, or the
@@ -74,13 +86,15 @@ def system_for(scenario: Scenario, controller: str) -> System:
     skips the check at load).
     """
     label = resolve_controller(controller)
-    system = vehicle_system(FMU_DIR / CONTROLLERS[label], f"{scenario.name}-{label}")
+    folder = require_set(fmus or scenario.fmus)
+    system = vehicle_system(folder / CONTROLLERS[label], f"{scenario.name}-{label}", folder)
     params = scenario.component_parameters()
     for component in system.components:
         values = params[component.name]
         if component.name == "controller":
             others = controller_parameter_names() - set(variables_of(component.fmu, "parameter"))
             values = {k: v for k, v in values.items() if k not in others}
+            check_native_design(scenario, component.fmu, values)
         component.parameters.update(values)
     return system
 
@@ -127,9 +141,9 @@ def _check_recorded(master: Master, scenario: Scenario, label: str) -> None:
         if var is None:
             raise ScenarioError(f"{scenario.source}: record {name!r}: the {label} run has no variable "
                                 f"{variable!r} in component {component!r}")
-        if var.type not in _RECORDABLE:
+        if var.group is None:
             raise ScenarioError(f"{scenario.source}: record {name!r} is a {var.type} variable; only "
-                                f"{', '.join(_RECORDABLE)} variables are recorded")
+                                f"{_RECORDABLE} variables are recorded")
 
 
 def check_report_inputs(scenario: Scenario) -> None:

@@ -51,6 +51,7 @@ from fullcar.params import PARAMETER_NAMES, VehicleParams
 
 from . import paths
 from .errors import ScenarioError
+from .fmu_sets import FMU_SETS
 from .master import Event, RunSettings
 
 SCENARIO_DIR = paths.data_dir("scenarios")
@@ -75,7 +76,7 @@ DEFAULT_RECORD: tuple[str, ...] = (
 
 _TOP_KEYS = {"description", "controllers", "stop_time", "step", "algorithm", "output_interval",
              "settle_time", "record", "road", "vehicle", "plant", "controller", "events", "start_time",
-             "max_steps"}
+             "max_steps", "fmus"}
 _EVENT_KEYS = {"time", "component", "variable", "value"}
 
 MAX_STEPS = 100_000_000
@@ -127,6 +128,7 @@ class Scenario:
     source: str = "<code>"
     text: str = ""
     max_steps: float = MAX_STEPS
+    fmus: str = "pythonfmu"  # the FMU set of the run (harness.fmu_sets.FMU_SETS)
 
     def run_settings(self) -> RunSettings:
         """The master's settings for this scenario."""
@@ -214,6 +216,8 @@ def _as_data(s: Scenario) -> dict[str, Any]:
         data["output_interval"] = s.output_interval
     if s.max_steps != MAX_STEPS:
         data["max_steps"] = s.max_steps
+    if s.fmus != "pythonfmu":
+        data["fmus"] = s.fmus
     return data
 
 
@@ -396,6 +400,9 @@ def from_data(data: dict[str, Any], name: str, source: str = "<data>", text: str
     if not isinstance(algorithm, str):
         raise ScenarioError(f"{source}: algorithm = {_shown(algorithm)} must be 'gauss-seidel' or 'jacobi'")
     _check_time_grid(start_time, stop_time, step, output_interval, settle_time, max_steps, source)
+    fmus = data.get("fmus", "pythonfmu")
+    if fmus not in FMU_SETS:
+        raise ScenarioError(f"{source}: fmus = {_shown(fmus)}: the FMU sets are {', '.join(FMU_SETS)}")
     events = []
     if not isinstance(data.get("events", []), list):
         raise ScenarioError(f"{source}: events must be a list of tables ([[events]])")
@@ -425,7 +432,7 @@ def from_data(data: dict[str, Any], name: str, source: str = "<data>", text: str
         output_interval=output_interval, settle_time=settle_time,
         record=tuple(record), road=_section(data, "road", source), vehicle=vehicle,
         plant=_section(data, "plant", source), controller=controller, design_vehicle=design_vehicle,
-        events=tuple(events), source=source, text=text, max_steps=max_steps)
+        events=tuple(events), source=source, text=text, max_steps=max_steps, fmus=fmus)
     try:
         scenario.run_settings()
         scenario.component_parameters()

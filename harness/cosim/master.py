@@ -191,7 +191,7 @@ class Master:
             try:
                 if var.shape:
                     raise ValueError(f"it is an array (shape {var.shape}); events set scalar variables only")
-                value = coerce(event.value, var.type, version=var.fmi_version)
+                value = coerce(event.value, var.type, version=var.fmi_version, items=var.items)
             except ValueError as exc:
                 raise ScenarioError(f"{where}: {exc}") from None
             k = grid_count(event.time - s.start_time, s.step, f"{where}: time - start_time")

@@ -94,7 +94,7 @@ def check_parameters(name: str, parameters: Mapping[str, Any], interface: Interf
             problems.append(Problem(where, _ARRAY.format(shape=var.shape)))
             continue
         try:
-            values[key] = coerce(value, var.type, rules, var.fmi_version)
+            values[key] = coerce(value, var.type, rules, var.fmi_version, var.items)
         except ValueError as exc:
             problems.append(Problem(where, str(exc)))
     return values, problems

@@ -16,7 +16,7 @@ import math
 import numbers
 import re
 from dataclasses import dataclass
-from typing import Any, Union
+from typing import Any, Sequence, Union
 
 import numpy as np
 
@@ -68,7 +68,8 @@ def integer_range(type_: str, version: str = "2.0") -> tuple[int, int, int]:
     return (bits, -(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if signed else (bits, 0, 2 ** bits - 1)
 
 
-def coerce(value: Any, type_: str, rules: ValueRules = FMU_VALUES, version: str = "2.0") -> Value:
+def coerce(value: Any, type_: str, rules: ValueRules = FMU_VALUES, version: str = "2.0",
+           items: Sequence[tuple[str, int]] = ()) -> Value:
     """``value`` as the Python value FMI type ``type_`` takes; ValueError saying why it does not fit.
 
     Parameters
@@ -82,6 +83,9 @@ def coerce(value: Any, type_: str, rules: ValueRules = FMU_VALUES, version: str 
         :data:`FMU_VALUES` or :data:`SSP_VALUES`.
     version : str
         The FMI version of the variable ("2.0", "3.0"): an Enumeration is 32 or 64 bits.
+    items : sequence of (str, int)
+        An Enumeration's items (name, value), from its declared type: a name given as a string
+        is sent as its value, so a scenario may name a choice as it names it to a Python FMU.
 
     Returns
     -------
@@ -96,6 +100,8 @@ def coerce(value: Any, type_: str, rules: ValueRules = FMU_VALUES, version: str 
     --------
     >>> coerce(3, "Real"), coerce(2.0, "Integer"), coerce(1, "Boolean")
     (3.0, 2, True)
+    >>> coerce("white_noise", "Enumeration", items=[("zero", 1), ("white_noise", 2)])
+    2
     >>> coerce(2**32 + 5, "Integer")
     Traceback (most recent call last):
     ...
@@ -103,6 +109,8 @@ def coerce(value: Any, type_: str, rules: ValueRules = FMU_VALUES, version: str 
     """
     if type_ in ("Real", "Float64", "Float32"):
         return _real(value, type_, rules)
+    if type_ == "Enumeration" and isinstance(value, str):
+        return _item(value, items)
     if type_ in _INTEGER or type_ == "Enumeration":
         return _integer(value, type_, version)
     if type_ == "Boolean":
@@ -132,6 +140,17 @@ def _real(value: Any, type_: str, rules: ValueRules) -> float:
 
 def _an(word: str) -> str:
     return f"an {word}" if word[0] in "AEIOU" and not word.startswith("UInt") else f"a {word}"
+
+
+def _item(name: str, items: Sequence[tuple[str, int]]) -> int:
+    for item, number in items:
+        if item == name:
+            return int(number)
+    if not items:
+        raise ValueError(f"expected an Enumeration value (an integer), got {name!r}: the FMU declares no "
+                         f"item names for it")
+    raise ValueError(f"{name!r} is not an item of this Enumeration; its items are "
+                     f"{', '.join(repr(i) for i, _ in items)}")
 
 
 def _integer(value: Any, type_: str, version: str) -> int:

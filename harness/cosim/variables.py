@@ -21,7 +21,7 @@ from fmpy.model_description import ModelDescription
 from .system import Component
 
 __all__ = ["ComponentModel", "FMI2_GROUPS", "FMI3_GROUPS", "GROUPS", "GROUP_DTYPE", "Interface", "SI_BASE",
-           "VariableInfo", "base_unit", "same_unit", "unit_of"]
+           "VariableInfo", "base_unit", "enumeration_items", "same_unit", "unit_of"]
 
 GROUP_DTYPE = {
     "Real": np.float64, "Integer": np.int32, "Boolean": np.int32,  # FMI 2.0
@@ -65,6 +65,7 @@ class VariableInfo:
     unit: str | None = None  # of the variable, or of its declared type; None: not declared
     fmi_version: str = "2.0"
     shape: tuple[int, ...] = ()
+    items: tuple[tuple[str, int], ...] = ()  # an Enumeration's (name, value), from its declared type
 
     @property
     def qualified(self) -> str:
@@ -102,6 +103,15 @@ def unit_of(variable) -> str | None:
     if unit is None and variable.declaredType is not None:
         unit = getattr(variable.declaredType, "unit", None)
     return unit or None
+
+
+def enumeration_items(variable) -> tuple[tuple[str, int], ...]:
+    """``(name, value)`` of each item of an Enumeration variable's declared type (FMPy's model
+    description), else ``()``."""
+    declared = getattr(variable, "declaredType", None)
+    if variable.type != "Enumeration" or declared is None:
+        return ()
+    return tuple((item.name, int(item.value)) for item in getattr(declared, "items", None) or ())
 
 
 def _number(value, default):
@@ -151,7 +161,7 @@ class ComponentModel(Interface):
         variables = {
             v.name: VariableInfo(component.name, v.name, v.type, v.causality or "local",
                                  v.variability or "continuous", v.valueReference, unit_of(v), md.fmiVersion,
-                                 tuple(getattr(v, "shape", None) or ()))
+                                 tuple(getattr(v, "shape", None) or ()), enumeration_items(v))
             for v in md.modelVariables
         }
         # unit name -> its SI definition (exponents, factor, offset), for units that give one

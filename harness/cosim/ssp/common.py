@@ -61,6 +61,9 @@ def parse_value(text: str | None, type_: str) -> Value:
         value = word in ("true", "1")
     elif type_ == "String":
         value = text
+    elif type_ == "Enumeration":
+        # the item's name (SSP 1.0); the FMU's declared items turn it into a number when it is set
+        return coerce(text, "String", SSP_VALUES)
     else:
         raise ValueError(f"ssv:{type_} values are not supported")
     return coerce(value, type_, SSP_VALUES)

@@ -39,6 +39,12 @@ FmuSource = Callable[[Component], str]
 _CONNECTOR_TYPE = {"Real": TypeReal, "Integer": TypeInteger, "Boolean": TypeBoolean, "String": TypeString}
 
 
+def _item_name(var, value) -> str:
+    """The name of the Enumeration item whose value is ``value`` (the number itself when the
+    FMU declares no such item)."""
+    return next((name for name, number in var.items if number == value), str(value))
+
+
 def _relative_source(fmu: Path, base_dir: Path) -> str:
     """``fmu`` as a URI reference relative to ``base_dir``; a ``file:`` URI if impossible."""
     target = Path(fmu).resolve()
@@ -127,10 +133,12 @@ def _build(system: System, fmu_source: FmuSource) -> tuple[SspSystem, Units]:
         if model.parameter_values:
             values = SSVElem(name=comp.name)
             for name, value in model.parameter_values.items():
-                fmi_type = model.variables[name].type
-                type_name = ssp_type(fmi_type) or fmi_type
+                var = model.variables[name]
+                type_name = ssp_type(var.type) or var.type
+                # SSP 1.0: an ssv:Enumeration's value is the item's name
+                text = (_item_name(var, value) if var.type == "Enumeration" else format_value(value, type_name))
                 values.parameters.append({"name": name, "type_name": type_name,
-                                          "type_value": parameter_type(type_name, format_value(value, type_name))})
+                                          "type_value": parameter_type(type_name, text)})
             element.parameter_bindings = [SspParameterBinding(ssv=values)]
         etree.SubElement(stepping, "Component", name=comp.name, stepMultiple=str(comp.step_multiple))
         ssp_system.elements.append(element)
