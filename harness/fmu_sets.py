@@ -158,4 +158,14 @@ def check_native_design(scenario, controller_fmu: Path, values: dict) -> None:
         sets = " ".join(f"--set controller.{n}={v!r}" for n, v in differ.items())
         raise ScenarioError(f"the native {Path(controller_fmu).name} was designed at build "
                             f"time for other values: {asked}; rebuild with fullcar build --native --scenario "
-                            f"{scenario.name} {sets}")
+                            f"{_scenario_argument(scenario)} {sets}")
+
+
+def _scenario_argument(scenario) -> str:
+    """What ``--scenario`` takes to load ``scenario`` again: its shipped name, or its file."""
+    from .scenario import list_scenarios
+
+    if scenario.name in list_scenarios():
+        return scenario.name
+    source = scenario.source.removesuffix(" with --set")
+    return source if Path(source).is_file() else scenario.name

@@ -231,3 +231,32 @@ def test_export_ssp_native_runs_in_our_master(artifacts, tmp_path):
         if v.name == "profile").declaredType.items}["white_noise"]
     run = simulate(read_ssp(scenario_ssp), settings, variables=recorded)
     assert set(run.data["road.profile"].tolist()) == {white_noise}
+
+
+def test_following_the_rebuild_hint_for_a_scenario_file(artifacts, tmp_path):
+    """A scenario file with another vehicle: the default native set is refused, the message's
+    command (run as printed) rebuilds it for that file, and the run then agrees with the pythonfmu
+    run of the file within 1e-9 relative (the design vehicle reaches the native design)."""
+    import shlex
+
+    scenario = tmp_path / "heavy.toml"
+    scenario.write_text('controllers = ["passive", "lqg"]\nstop_time = 1.0\nsettle_time = 0.2\n'
+                        '[vehicle]\nm = 1500.0\n[road]\nprofile = "bump"\nbump_sides = "left"\n')
+    done = fullcar(artifacts, "compare", str(scenario), "--fmus", "native", "--out", str(tmp_path / "refused"))
+    assert done.returncode == 1 and "m = 1500.0 (built for 1460.0)" in done.stderr, done.stderr
+    command = shlex.split(done.stderr.strip().split("rebuild with fullcar ", 1)[1])
+    assert command[:4] == ["build", "--native", "--scenario", str(scenario)]
+    rebuilt = tmp_path / "artifacts"
+    _ok(fullcar(rebuilt, *command))
+    native = fullcar(rebuilt, "compare", str(scenario), "--fmus", "native", "--out", str(tmp_path / "native"))
+    twin = fullcar(rebuilt, "compare", str(scenario), "--out", str(tmp_path / "twin"))
+    _ok(native), _ok(twin)
+    _assert_agree(*(json.loads((tmp_path / k / "summary.json").read_text())["metrics"] for k in ("native", "twin")))
+
+
+def test_a_set_that_is_not_built_is_refused_naming_the_build(tmp_path):
+    """--fmus native before any native build: exit 1, one line naming `fullcar build --native`."""
+    done = fullcar(tmp_path, "compare", "paper", "--fmus", "native", *SHORT, "--out", str(tmp_path / "run"))
+    assert done.returncode == 1
+    assert "fullcar build --native" in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert not (tmp_path / "run").exists()
