@@ -11,6 +11,7 @@ A scenario file (``harness/scenarios/<name>.toml``)::
     settle_time = 1.0                     # [s] metrics ignore the start-up transient
     record = ["plant.z1", ...]            # default: DEFAULT_RECORD
     max_steps = 100_000_000               # longest run accepted, in steps (inf: no limit)
+    fmus = "pythonfmu"                    # FMU set: "native" (FMI 2.0), "native3" (fullcar build --native)
 
     [road]        # RoadInput parameters (speed also sets the controller's design speed)
     [vehicle]     # vehicle parameters: reach the plant AND the controller's design model
