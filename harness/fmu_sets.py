@@ -15,8 +15,8 @@ from typing import Sequence
 from . import paths
 from .errors import ScenarioError
 
-__all__ = ["FMU_SETS", "NATIVE_FMI_VERSIONS", "build_native_set", "check_native_design", "design_inputs", "designed_values",
-           "fmu_dir", "native_dir", "require_set"]
+__all__ = ["FMU_SETS", "NATIVE_FMI_VERSIONS", "build_native_set", "check_native_design", "design_inputs",
+           "designed_values", "fmu_dir", "native_dir", "require_set"]
 
 FMU_SETS = ("pythonfmu", "native", "native3")
 """Names of the FMU sets: ``native`` is the FMI 2.0 native set, ``native3`` the FMI 3.0 one."""
@@ -131,7 +131,13 @@ def designed_values(controller_fmu: Path) -> dict[str, float]:
                 return {}
     except (OSError, zipfile.BadZipFile):
         return {}  # validating the system says what is wrong with the file
-    design = set(_native_build().DesignInputs().values())
+    from dataclasses import fields
+
+    from fullcar.lqg_settings import LqgSettings
+    from fullcar.params import PARAMETER_NAMES
+
+    # the design inputs: the LQG settings and the design vehicle (native.design_header.DesignInputs)
+    design = {f.name for f in fields(LqgSettings)} | set(PARAMETER_NAMES)
     return {v.name: float(v.start) for v in load_model_description(controller_fmu).modelVariables
             if v.causality == "parameter" and v.name in design and v.start is not None}
 
