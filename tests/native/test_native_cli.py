@@ -102,13 +102,22 @@ def test_compare_paper_native_completes(artifacts, tmp_path):
     assert native["lqg"]["rms_u1"] > 0.0
 
 
-@pytest.mark.parametrize("fmus", ("native", "native3"))
-def test_native_metrics_agree_with_pythonfmu(artifacts, tmp_path, fmus):
-    """On a deterministic road (bump under the left wheels) every metric of the native run, FMI
-    2.0 and 3.0, is within 1e-9 relative of the pythonfmu run of the same scenario."""
-    native = _metrics(artifacts, tmp_path / fmus, "--fmus", fmus, *BUMP_LEFT)
-    twin = _metrics(artifacts, tmp_path / "twin", *BUMP_LEFT)
+EVERY_CONTROLLER = ("--set", 'controllers=["passive", "lqg", "lqr", "output", "skyhook"]')
+
+
+@pytest.mark.parametrize("fmus,extra", [("native", ()), ("native3", ()),
+                                        ("native", ("--set", 'controller.mode="semi_active"'))])
+def test_native_metrics_agree_with_pythonfmu(artifacts, tmp_path, fmus, extra):
+    """On a deterministic road (bump under the left wheels) every metric of every controller's
+    native run, FMI 2.0 and 3.0, is within 1e-9 relative of the pythonfmu run of the same
+    scenario; skyhook's ``mode`` by name too (a String of the pythonfmu FMU, an Enumeration of
+    the native one)."""
+    native = _metrics(artifacts, tmp_path / fmus, "--fmus", fmus, *EVERY_CONTROLLER, *BUMP_LEFT, *extra)
+    twin = _metrics(artifacts, tmp_path / "twin", *EVERY_CONTROLLER, *BUMP_LEFT, *extra)
     _assert_agree(native, twin)
+    if extra:
+        active = _metrics(artifacts, tmp_path / "active", "--fmus", fmus, *EVERY_CONTROLLER, *BUMP_LEFT)
+        assert active["skyhook"]["rms_u1"] != native["skyhook"]["rms_u1"]  # the mode reached the FMU
 
 
 def test_scenario_key_picks_the_set(artifacts, tmp_path):
