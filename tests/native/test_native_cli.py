@@ -24,6 +24,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "reliability"))
 from rel_helpers import ROOT, child_env  # noqa: E402
 
+# each test runs the CLI in child processes on a freshly built native set: minutes in all
+pytestmark = pytest.mark.slow
+
 SHORT = ("--set", "stop_time=1", "--set", "settle_time=0.2")
 # a bump under the left wheels only: deterministic, and every DOF (roll too) moves
 BUMP_LEFT = SHORT + ("--set", 'road.profile="bump"', "--set", 'road.bump_sides="left"')
