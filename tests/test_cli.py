@@ -352,7 +352,7 @@ def test_report_shows_set_overrides(capsys, short_toml, tmp_path, fmus):
 
 
 def test_compare_all_five_controllers(capsys, short_toml, tmp_path, fmus):
-    """Issue 7's comparison from the CLI: every controller swaps into the same system (only the
+    """The five-controller comparison from the CLI: every controller swaps into the same system (only the
     controller FMU changes) and the report has a column and a change-% column for each; the
     comfort vs road-holding plane is drawn with one point per controller."""
     out_dir = tmp_path / "five"

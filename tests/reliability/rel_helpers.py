@@ -1,4 +1,4 @@
-"""Shared helpers of the reliability campaign (issue 6): subprocesses, reference runs, scenarios.
+"""Shared helpers of the reliability campaign: subprocesses, reference runs, scenarios.
 
 Anything that could crash the host (a pythonfmu bug, undefined behaviour in FMI, a call in a
 state the FMU might not survive) runs in a child Python process through :func:`run_python`,
