@@ -278,41 +278,22 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 {
     fc_instance *inst = open_call(c, "fmi2SerializedFMUstateSize", ANY_PHASE, -1, size != NULL);
     if (!inst) return fmi2Error;
-    if (fc_snapshot_check(inst, FMUstate, fc_snapshot_size(inst), "fmi2SerializedFMUstateSize") != FC_OK)
-        return fmi2Error;
-    *size = fc_snapshot_size(inst);
-    return fmi2OK;
+    return st(fc_snapshot_serialized_size(inst, FMUstate, size, "fmi2SerializedFMUstateSize"));
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size)
 {
     fc_instance *inst = open_call(c, "fmi2SerializeFMUstate", ANY_PHASE, -1, serializedState != NULL);
     if (!inst) return fmi2Error;
-    if (fc_snapshot_check(inst, FMUstate, fc_snapshot_size(inst), "fmi2SerializeFMUstate") != FC_OK)
-        return fmi2Error;
-    if (size < fc_snapshot_size(inst)) {
-        fc_log(inst, FC_ERROR, "fmi2SerializeFMUstate: buffer of %lu bytes, the state needs %lu; refused",
-               (unsigned long)size, (unsigned long)fc_snapshot_size(inst));
-        return fmi2Error;
-    }
-    memcpy(serializedState, FMUstate, fc_snapshot_size(inst));
-    return fmi2OK;
+    return st(fc_snapshot_serialize(inst, FMUstate, (unsigned char *)serializedState, size, "fmi2SerializeFMUstate"));
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate)
 {
     fc_instance *inst = open_call(c, "fmi2DeSerializeFMUstate", ANY_PHASE, -1, FMUstate != NULL);
-    void *copy;
     if (!inst) return fmi2Error;
-    if (fc_snapshot_check(inst, serializedState, size, "fmi2DeSerializeFMUstate") != FC_OK) return fmi2Error;
-    /* the bytes are a checked snapshot: it is copied into a state of ours (a new one, or the one
-       handed back for reuse) */
-    copy = *FMUstate;
-    if (fc_snapshot_take(inst, &copy) != FC_OK) return fmi2Error;
-    memcpy(copy, serializedState, size);
-    *FMUstate = copy;
-    return fmi2OK;
+    return st(fc_snapshot_deserialize(inst, (const unsigned char *)serializedState, size, FMUstate, "fmi2DeSerializeFMUstate"));
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,

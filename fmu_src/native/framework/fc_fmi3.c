@@ -387,41 +387,22 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState FMUState, siz
 {
     fc_instance *inst = open_call(c, "fmi3SerializedFMUStateSize", ANY_PHASE, -1, size != NULL);
     if (!inst) return fmi3Error;
-    if (fc_snapshot_check(inst, FMUState, fc_snapshot_size(inst), "fmi3SerializedFMUStateSize") != FC_OK)
-        return fmi3Error;
-    *size = fc_snapshot_size(inst);
-    return fmi3OK;
+    return st(fc_snapshot_serialized_size(inst, FMUState, size, "fmi3SerializedFMUStateSize"));
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size)
 {
     fc_instance *inst = open_call(c, "fmi3SerializeFMUState", ANY_PHASE, -1, serializedState != NULL);
     if (!inst) return fmi3Error;
-    if (fc_snapshot_check(inst, FMUState, fc_snapshot_size(inst), "fmi3SerializeFMUState") != FC_OK)
-        return fmi3Error;
-    if (size < fc_snapshot_size(inst)) {
-        fc_log(inst, FC_ERROR, "fmi3SerializeFMUState: buffer of %lu bytes, the state needs %lu; refused",
-               (unsigned long)size, (unsigned long)fc_snapshot_size(inst));
-        return fmi3Error;
-    }
-    memcpy(serializedState, FMUState, fc_snapshot_size(inst));
-    return fmi3OK;
+    return st(fc_snapshot_serialize(inst, FMUState, (unsigned char *)serializedState, size, "fmi3SerializeFMUState"));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState)
 {
     fc_instance *inst = open_call(c, "fmi3DeserializeFMUState", ANY_PHASE, -1, FMUState != NULL);
-    void *copy;
     if (!inst) return fmi3Error;
-    if (fc_snapshot_check(inst, serializedState, size, "fmi3DeserializeFMUState") != FC_OK) return fmi3Error;
-    /* the bytes are a checked snapshot: it is copied into a state of ours (a new one, or the one
-       handed back for reuse) */
-    copy = *FMUState;
-    if (fc_snapshot_take(inst, &copy) != FC_OK) return fmi3Error;
-    memcpy(copy, serializedState, size);
-    *FMUState = copy;
-    return fmi3OK;
+    return st(fc_snapshot_deserialize(inst, (const unsigned char *)serializedState, size, FMUState, "fmi3DeserializeFMUState"));
 }
 
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference unknowns[], size_t nUnknowns,

@@ -657,3 +657,38 @@ void fc_rk4(const fc_instance *inst, double *x, int n, double h, int substeps, d
         for (i = 0; i < n; i++) x[i] = x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
     }
 }
+
+fc_status fc_snapshot_serialized_size(fc_instance *inst, const void *snapshot, size_t *size, const char *function)
+{
+    if (fc_snapshot_check(inst, snapshot, fc_snapshot_size(inst), function) != FC_OK) return FC_ERROR;
+    *size = fc_snapshot_size(inst);
+    return FC_OK;
+}
+
+fc_status fc_snapshot_serialize(fc_instance *inst, const void *snapshot, unsigned char *bytes, size_t size,
+                                const char *function)
+{
+    size_t needed = fc_snapshot_size(inst);
+    if (fc_snapshot_check(inst, snapshot, needed, function) != FC_OK) return FC_ERROR;
+    if (size < needed) {
+        fc_log(inst, FC_ERROR, "%s: buffer of %lu bytes, the state needs %lu; refused", function,
+               (unsigned long)size, (unsigned long)needed);
+        return FC_ERROR;
+    }
+    memcpy(bytes, snapshot, needed);
+    return FC_OK;
+}
+
+fc_status fc_snapshot_deserialize(fc_instance *inst, const unsigned char *bytes, size_t size, void **snapshot,
+                                  const char *function)
+{
+    void *copy;
+    if (fc_snapshot_check(inst, bytes, size, function) != FC_OK) return FC_ERROR;
+    /* the bytes are a checked snapshot: it is copied into a state of ours (a new one, or the one
+       handed back for reuse) */
+    copy = *snapshot;
+    if (fc_snapshot_take(inst, &copy) != FC_OK) return FC_ERROR;
+    memcpy(copy, bytes, size);
+    *snapshot = copy;
+    return FC_OK;
+}

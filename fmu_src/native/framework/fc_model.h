@@ -136,6 +136,12 @@ fc_status fc_snapshot_take(fc_instance *inst, void **snapshot);
 fc_status fc_snapshot_restore(fc_instance *inst, const void *snapshot, const char *function);
 fc_status fc_snapshot_check(fc_instance *inst, const void *bytes, size_t size, const char *function);
 void fc_snapshot_free(void *snapshot);
+/* the serialized form of a state is the state itself: these check it and copy it, for both FMI versions */
+fc_status fc_snapshot_serialized_size(fc_instance *inst, const void *snapshot, size_t *size, const char *function);
+fc_status fc_snapshot_serialize(fc_instance *inst, const void *snapshot, unsigned char *bytes, size_t size,
+                                const char *function);
+fc_status fc_snapshot_deserialize(fc_instance *inst, const unsigned char *bytes, size_t size, void **snapshot,
+                                  const char *function);
 
 /* Classical Runge-Kutta 4 on x (n entries) over `substeps` equal steps of length h with the
    model's derivatives; `work` holds 5 * n doubles. */
