@@ -33,6 +33,31 @@ def _real(x: float) -> str:
     return repr(float(x))
 
 
+
+def _value_attributes(v, info, state_reference) -> dict[str, str]:
+    """A variable's start value, unit, display unit, range and derivative, as FMI 2.0 and 3.0 both write
+    them (``state_reference(name)``: how this version refers to a state)."""
+    attrs: dict[str, str] = {}
+    if v.var.causality != "output" and v.start is not None:
+        if v.type == "Real":
+            attrs["start"] = _real(v.start)
+        elif v.type == "Boolean":
+            attrs["start"] = "true" if v.start else "false"
+        else:
+            attrs["start"] = str(int(v.start))
+    if v.type == "Real":
+        if v.var.unit:
+            attrs["unit"] = v.var.unit
+            if v.var.display_unit:
+                attrs["displayUnit"] = v.var.display_unit
+        if v.var.min is not None:
+            attrs["min"] = _real(v.var.min)
+        if v.var.max is not None:
+            attrs["max"] = _real(v.var.max)
+        if v.name in info.derivatives:
+            attrs["derivative"] = str(state_reference(info.derivatives[v.name]))
+    return attrs
+
 def _units(table: list[NativeVar]) -> ET.Element | None:
     units = sorted({v.var.unit for v in table if v.type == "Real" and v.var.unit})
     if not units:
@@ -111,27 +136,9 @@ def fmi2_description(table: list[NativeVar], info: DescriptionInputs) -> bytes:
         if v.var.causality == "output":
             attrs["initial"] = "calculated"
         sv = ET.SubElement(variables, "ScalarVariable", **attrs)
-        typed = {}
-        if v.type == "Enumeration":
-            typed["declaredType"] = v.name
-        if v.var.causality != "output" and v.start is not None:
-            if v.type == "Real":
-                typed["start"] = _real(v.start)
-            elif v.type == "Boolean":
-                typed["start"] = "true" if v.start else "false"
-            else:
-                typed["start"] = str(int(v.start))
-        if v.type == "Real":
-            if v.var.unit:
-                typed["unit"] = v.var.unit
-                if v.var.display_unit:
-                    typed["displayUnit"] = v.var.display_unit
-            if v.var.min is not None:
-                typed["min"] = _real(v.var.min)
-            if v.var.max is not None:
-                typed["max"] = _real(v.var.max)
-            if v.name in info.derivatives:
-                typed["derivative"] = str(index[info.derivatives[v.name]])
+        typed = {"declaredType": v.name} if v.type == "Enumeration" else {}
+        # FMI 2.0 names a state by its variable's index in ModelVariables
+        typed.update(_value_attributes(v, info, lambda state: index[state]))
         ET.SubElement(sv, v.type, **typed)
 
     structure = ET.SubElement(root, "ModelStructure")
@@ -198,24 +205,8 @@ def fmi3_description(table: list[NativeVar], info: DescriptionInputs) -> bytes:
             attrs["declaredType"] = v.name
         if v.var.causality == "output":
             attrs["initial"] = "calculated"
-        elif v.start is not None:
-            if v.type == "Real":
-                attrs["start"] = _real(v.start)
-            elif v.type == "Boolean":
-                attrs["start"] = "true" if v.start else "false"
-            else:
-                attrs["start"] = str(int(v.start))
-        if v.type == "Real":
-            if v.var.unit:
-                attrs["unit"] = v.var.unit
-                if v.var.display_unit:
-                    attrs["displayUnit"] = v.var.display_unit
-            if v.var.min is not None:
-                attrs["min"] = _real(v.var.min)
-            if v.var.max is not None:
-                attrs["max"] = _real(v.var.max)
-            if v.name in info.derivatives:
-                attrs["derivative"] = str(next(w.vr for w in table if w.name == info.derivatives[v.name]))
+        # FMI 3.0 names a state by its value reference
+        attrs.update(_value_attributes(v, info, lambda state: next(w.vr for w in table if w.name == state)))
         ET.SubElement(variables, _FMI3_TYPE[v.type], **attrs)
     ET.SubElement(variables, "Float64", name="time", valueReference=str(len(table)), causality="independent",
                   variability="continuous", description="simulation time")
