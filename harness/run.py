@@ -23,6 +23,7 @@ from typing import Iterator, Sequence
 
 import numpy as np
 
+from .cosim import RunInterrupted, signal_name
 from .errors import ScenarioError, SystemStructureError
 from .fmu_sets import check_native_design, require_set
 from .master import Master, RunSummary
@@ -327,19 +328,12 @@ STOP_SIGNALS: tuple[int, ...] = tuple(getattr(signal, name) for name in ("SIGINT
 """Signals that stop a command through its cleanup, as Ctrl-C does."""
 
 
-class Interrupted(KeyboardInterrupt):
-    """A command stopped by a signal (:data:`STOP_SIGNALS`) outside a run's step loop.
-
-    A KeyboardInterrupt, so whatever cleans up after Ctrl-C cleans up after it too.
-    ``signum`` is the signal's number; a shell reports ``128 + signum`` for it.
-    """
+class Interrupted(RunInterrupted):
+    """A command stopped by a signal (:data:`STOP_SIGNALS`) outside a run's step loop: the
+    engine's interruption (a KeyboardInterrupt carrying ``signum``), raised by the command."""
 
     def __init__(self, signum: int, message: str | None = None) -> None:
-        super().__init__(message or f"interrupted by {signal_name(signum)}")
-        self.signum = int(signum)
-
-    def __reduce__(self):
-        return (type(self), (self.signum, str(self)))
+        super().__init__(signum, message or f"interrupted by {signal_name(signum)}")
 
 
 @dataclass
@@ -353,14 +347,6 @@ class _StopState:
 
 
 _stop = _StopState()
-
-
-def signal_name(signum: int) -> str:
-    """``SIGTERM`` etc. (``signal 42`` for a number without a name)."""
-    try:
-        return signal.Signals(signum).name
-    except ValueError:
-        return f"signal {signum}"
 
 
 def stop_signal(exc: BaseException) -> int:

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from .errors import (AlgebraicLoopError, ArchiveError, CacheError, FmuError, HarnessError, InitializationError,
                      RunInterrupted, ScenarioError, SystemStructureError)
-from .execution import RunInfo, RunState
+from .execution import RunInfo, RunState, signal_name
 from .exchange import ValueReader
 from .files import load_model_description
 from .graph import find_algebraic_loop, gauss_seidel_order
@@ -45,7 +45,7 @@ __all__ = [
     "ProgressObserver", "Recorder", "RunInfo", "RunInterrupted", "RunResult", "RunSettings", "RunState", "RunSummary",
     "ScenarioError", "System", "SystemStructureError", "ValueReader", "VariableInfo", "coerce",
     "export_ssp", "find_algebraic_loop", "gauss_seidel_order", "load_model_description", "load_system",
-    "read_ssd", "read_ssp", "simulate", "validate", "validate_system", "write_ssd",
+    "read_ssd", "read_ssp", "signal_name", "simulate", "validate", "validate_system", "write_ssd",
 ]
 
 _SSP_NAMES = ("export_ssp", "load_system", "read_ssd", "read_ssp", "write_ssd")
