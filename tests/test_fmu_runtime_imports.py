@@ -169,9 +169,10 @@ def _child(jobs: list[dict], missing: list[str]) -> None:
             return None
 
     sys.meta_path.insert(0, Missing())
-    from fmpy import extract, read_model_description
+    from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
 
+    from harness.archives import unpack  # a folder pythonfmu can take, whatever TMPDIR is
     from harness.cosim.fmi import fmi2_callbacks, keep_libraries_loaded
 
     keep_libraries_loaded()  # as the harness: a pythonfmu library is never unloaded
@@ -180,7 +181,7 @@ def _child(jobs: list[dict], missing: list[str]) -> None:
         logs: list[tuple[int, str]] = []
         cb = fmi2_callbacks(logger=lambda status, category, message, logs=logs: logs.append((status, message)))
         md = read_model_description(job["path"])
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(job["path"]),
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unpack(job["path"], "fmu")),
                         modelIdentifier=md.coSimulation.modelIdentifier, instanceName=job["name"])
         before = set(sys.modules)
         result = {"instantiated": False, "logs": logs, "errors": [], "outputs": [], "failed_call": None}

@@ -126,16 +126,17 @@ def test_many_instances_of_every_fmu_in_one_process(fmus):
 def _child(paths: dict[str, str]) -> None:
     import gc
 
-    from fmpy import extract, read_model_description
+    from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
 
+    from harness.archives import unpack  # a folder pythonfmu can take, whatever TMPDIR is
     from harness.cosim.fmi import keep_libraries_loaded
 
     keep_libraries_loaded()  # as the harness: a pythonfmu library is never unloaded
     result = {}
     for name, path in paths.items():
         md = read_model_description(path)
-        unzipped = extract(path)
+        unzipped = str(unpack(path, "fmu"))
         inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
         outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
         instances, seen = [], []

@@ -175,7 +175,8 @@ def test_ssv_integer_outside_int32_is_refused(fmus, tmp_path):
     for child in list(binding):
         binding.remove(child)
     binding.set("source", "road.ssv")
-    root.write(str(path))
+    with open(path, "wb") as f:  # lxml takes a str as a URL and decodes its % escapes
+        root.write(f)
     (tmp_path / "road.ssv").write_text(
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         '<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
@@ -280,7 +281,8 @@ def _ssd_with_connector_units(tmp_path: Path, start_unit: str, end_unit: str, un
         unit = etree.SubElement(element, f"{{{ssc}}}Unit", name=name)
         etree.SubElement(unit, f"{{{ssc}}}BaseUnit", **definition)
     tree.find("ssd:System", ns).addnext(element)
-    tree.write(str(path))
+    with open(path, "wb") as f:  # lxml takes a str as a URL and decodes its % escapes
+        tree.write(f)
     return path
 
 
